@@ -1,0 +1,60 @@
+"""Command-line interface: ``slipgait <command>``.
+
+Exit statuses (documented in ``slipgait --help`` and the README):
+
+* 0 success;
+* 2 bad input (config file, option values): one line ``slipgait: error: FIELD: REASON``;
+* 3 the simulation (or solver) failed: one line saying what happened, where and when;
+* 130 interrupted (Ctrl-C); outputs already in place are left as they were.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from slipgait.errors import ConfigError, SimulationFailure
+
+EXIT_OK = 0
+EXIT_USAGE = 2
+EXIT_FAILED = 3
+EXIT_INTERRUPTED = 130
+
+EPILOG = """exit status: 0 success; 2 bad input (one line naming the field and the reason);
+3 simulation failed (what happened, in which phase, when); 130 interrupted."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from slipgait.cli import config_cmd, hop_cmd
+
+    parser = argparse.ArgumentParser(
+        prog="slipgait",
+        description="Gait synthesis for bipedal hopping by synchronizing a multi-link biped "
+        "with a SLIP (Meghdari et al., J Intell Robot Syst 2008).",
+        epilog=EPILOG,
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for module in (hop_cmd, config_cmd):
+        module.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``slipgait`` console script; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except ConfigError as exc:
+        print(f"slipgait: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except SimulationFailure as exc:
+        print(f"slipgait: simulation failed: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    except KeyboardInterrupt:
+        print("slipgait: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+def run() -> None:  # console script
+    sys.exit(main())

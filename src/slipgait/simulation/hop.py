@@ -1,0 +1,510 @@
+r"""Hybrid simulation of one hop: stance -> takeoff -> flight -> touchdown (paper secs. 2-5).
+
+Phases, guards and resets::
+
+    stance  y = (q, q', r, phi, r', phi')           foot pinned at (x_foot, 0)
+      guard takeoff:   r - r0 = 0, direction +1      (spring back at rest length, moving out)
+      reset:           foot released with zero velocity; flight plan from the takeoff state
+    flight  y = (q_n, q_n', x_f, y_f, x_f', y_f')   lower n-1 angles prescribed (eq. 7)
+      guard touchdown: y_f = 0, direction -1         (foot reaches the ground)
+
+Failure guards in both phases (terminal, each reported with time and state through
+:class:`~slipgait.errors.SimulationFailure`): reciprocal condition number of the decoupling
+matrix below ``singular_tolerance`` (eq. 33), a joint rate above ``max_joint_rate`` (diverging zero
+dynamics), a joint below the ground; running out of ``max_stance_time`` / ``max_flight_time``.
+
+Events are located by scipy's root finder on the dense output to solver tolerance; each guard
+has an explicit direction, so the takeoff guard, which starts at zero, does not fire at t = 0;
+``max_step`` bounds the step so two crossings cannot be jumped over.  Results keep the raw
+``solve_ivp`` output of each phase.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from slipgait.control.flight import CubicProfile, FlightDynamics, ballistic_flight_time
+from slipgait.control.sync import (
+    SyncGains,
+    SynchronizationController,
+    slip_initial_state,
+)
+from slipgait.errors import ConfigError, SimulationFailure
+from slipgait.models.chain import PlanarChain
+from slipgait.slip.model import Slip
+
+__all__ = [
+    "TouchdownState",
+    "SimulationOptions",
+    "HopProblem",
+    "PhaseResult",
+    "HopResult",
+    "simulate_hop",
+    "validate_touchdown",
+]
+
+
+def _finite_vector(name: str, values, n: int) -> tuple[float, ...]:
+    arr = np.asarray(values, dtype=float)
+    if arr.shape != (n,):
+        raise ConfigError(name, f"expected {n} values, got {arr.size}")
+    if not np.all(np.isfinite(arr)):
+        raise ConfigError(name, "values must be finite (no NaN or infinity)")
+    return tuple(float(v) for v in arr)
+
+
+@dataclass(frozen=True)
+class TouchdownState:
+    """Biped state at touchdown: foot on the ground at rest (no impact).
+
+    Attributes
+    ----------
+    theta : tuple of float
+        Absolute link angles q, rad (from the vertical, + tilts forward).
+    dtheta : tuple of float
+        Angular rates q', rad/s.
+    """
+
+    theta: tuple[float, ...]
+    dtheta: tuple[float, ...]
+
+    @property
+    def q(self) -> np.ndarray:
+        return np.array(self.theta)
+
+    @property
+    def dq(self) -> np.ndarray:
+        return np.array(self.dtheta)
+
+    @classmethod
+    def table2(cls) -> TouchdownState:
+        """Table 2 as printed with the signs NOTES.md suggests: (pi/10, -pi/6, pi/8) rad,
+        (16.7, -13.7, 0) rad/s.  Its stance ends in a singular zero dynamics (see README)."""
+        return cls((math.pi / 10, -math.pi / 6, math.pi / 8), (16.7, -13.7, 0.0))
+
+
+@dataclass(frozen=True)
+class SimulationOptions:
+    """Numerical settings of the hybrid simulation.
+
+    Attributes
+    ----------
+    rtol, atol : float
+        Relative and absolute tolerances of the integrator (DOP853).
+    max_step : float
+        s, upper bound on a step, so that no event is stepped over.
+    max_stance_time, max_flight_time : float
+        s, time limits of the phases.
+    singular_tolerance : float
+        Stop when sigma_min/sigma_max of the decoupling matrix falls below this.
+    max_joint_rate : float
+        rad/s, stop when any |q_i'| exceeds this (diverging zero dynamics).
+    """
+
+    rtol: float = 1e-11
+    atol: float = 1e-12
+    max_step: float = 1e-3
+    max_stance_time: float = 0.5
+    max_flight_time: float = 1.0
+    singular_tolerance: float = 1e-3
+    max_joint_rate: float = 300.0
+    method: str = "DOP853"
+
+    def __post_init__(self) -> None:
+        for key in (
+            "rtol",
+            "atol",
+            "max_step",
+            "max_stance_time",
+            "max_flight_time",
+            "singular_tolerance",
+            "max_joint_rate",
+        ):
+            v = getattr(self, key)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ConfigError(
+                    f"simulation.{key}", f"must be a positive finite number, got {v!r}"
+                )
+
+
+@dataclass(frozen=True)
+class HopProblem:
+    """Everything that defines one hop.
+
+    Attributes
+    ----------
+    chain : PlanarChain
+    stiffness_per_mass : float
+        k/m of the SLIP, N/(kg m) (Table 1: 3000).
+    gains : SyncGains
+    touchdown : TouchdownState
+        Initial state of the hop.
+    target : TouchdownState or None
+        Desired next-touchdown state for the flight cubics; ``None`` means ``touchdown``
+        (a periodic hop).
+    flight_time : float or None
+        s; ``None`` derives it from the ballistic CoM (:func:`ballistic_flight_time`).
+    options : SimulationOptions
+    """
+
+    chain: PlanarChain
+    stiffness_per_mass: float = 3000.0
+    gains: SyncGains = SyncGains()
+    touchdown: TouchdownState = field(default_factory=TouchdownState.table2)
+    target: TouchdownState | None = None
+    flight_time: float | None = None
+    options: SimulationOptions = SimulationOptions()
+
+    def __post_init__(self) -> None:
+        k = self.stiffness_per_mass
+        if not (isinstance(k, (int, float)) and math.isfinite(k) and k > 0):
+            raise ConfigError(
+                "slip.stiffness_per_mass",
+                f"must be a positive finite number, got {k!r}",
+            )
+        if self.flight_time is not None and not (
+            math.isfinite(self.flight_time) and self.flight_time > 0
+        ):
+            raise ConfigError("flight.duration", f"must be positive, got {self.flight_time!r}")
+        validate_touchdown(self.chain, self.touchdown, "touchdown")
+        if self.target is not None:
+            validate_touchdown(self.chain, self.target, "target", need_compression=False)
+
+    @property
+    def flight_target(self) -> TouchdownState:
+        return self.touchdown if self.target is None else self.target
+
+
+def validate_touchdown(
+    chain: PlanarChain,
+    td: TouchdownState,
+    name: str = "touchdown",
+    need_compression: bool = True,
+) -> None:
+    """Raise ConfigError if ``td`` is not a possible touchdown of ``chain``.
+
+    Checks: finite values of the right length; every joint above the ground (foot at y = 0);
+    and, for the start of a stance, the CoM moving toward the foot (rho' < 0) so that the SLIP
+    spring compresses.
+    """
+    n = chain.n
+    q = np.array(_finite_vector(f"{name}.theta", td.theta, n))
+    dq = np.array(_finite_vector(f"{name}.dtheta", td.dtheta, n))
+    heights = chain.joint_positions(q)[1:, 1]
+    if np.any(heights <= 0):
+        i = int(np.argmax(heights <= 0))
+        raise ConfigError(
+            f"{name}.theta",
+            f"the body is below the ground (joint {i + 1} at height {heights[i]:.4g} m)",
+        )
+    if need_compression:
+        _, _, drho, _ = chain.polar(q, dq)
+        if not drho < 0:
+            raise ConfigError(
+                f"{name}.dtheta",
+                f"the CoM moves away from the foot (rho' = {drho:.4g} m/s >= 0): no stance",
+            )
+
+
+@dataclass(frozen=True)
+class PhaseResult:
+    """One phase of the hop.
+
+    Attributes
+    ----------
+    phase : str
+        ``stance`` or ``flight``.
+    t0, t1 : float
+        s, absolute start and end times.
+    raw : scipy OdeResult
+        The solver output (dense ``sol`` in the phase's local time, events, nfev).
+    model : object
+        The closed-loop model whose ``rhs`` was integrated (SynchronizationController or
+        FlightDynamics).
+    foot_x : float
+        m, stance foothold (stance) or 0 (flight states carry the foot).
+    """
+
+    phase: str
+    t0: float
+    t1: float
+    raw: object
+    model: object
+    foot_x: float = 0.0
+
+    @property
+    def duration(self) -> float:
+        return self.t1 - self.t0
+
+    def state(self, t: float) -> np.ndarray:
+        """Phase state at absolute time ``t`` from the dense output."""
+        return self.raw.sol(t - self.t0)
+
+    @property
+    def final_state(self) -> np.ndarray:
+        return self.raw.y[:, -1]
+
+
+@dataclass(frozen=True)
+class HopResult:
+    """A completed hop.
+
+    Attributes
+    ----------
+    problem : HopProblem
+    stance, flight : PhaseResult
+    slip : Slip
+        The master model, initialised from the touchdown state.
+    plan : CubicProfile
+        The flight cubics.
+    takeoff : dict
+        Biped state at takeoff: ``theta``, ``dtheta``, CoM position/velocity.
+    next_touchdown : dict
+        ``theta``, ``dtheta``, ``foot_position``, ``foot_velocity`` at touchdown.
+    residual : dict
+        Periodicity conditions of eq. 11 and the full touchdown mismatch.
+    """
+
+    problem: HopProblem
+    stance: PhaseResult
+    flight: PhaseResult
+    slip: Slip
+    plan: CubicProfile
+    takeoff: dict
+    next_touchdown: dict
+    residual: dict
+
+    @property
+    def cycle_time(self) -> float:
+        return self.flight.t1 - self.stance.t0
+
+
+def _event(fun, direction: float):
+    fun.terminal = True
+    fun.direction = direction
+    return fun
+
+
+def _raise_from(raw, names, phase, t0, state_fn, limit_msg):
+    """Translate a terminal failure event (or a timeout) of ``raw`` into SimulationFailure."""
+    for name, times, states in zip(names, raw.t_events, raw.y_events, strict=True):
+        if name in ("takeoff", "touchdown") or len(times) == 0:
+            continue
+        t = t0 + times[0]
+        messages = {
+            "singular_decoupling": "the decoupling matrix of eq. 31 is near-singular (eq. 33)",
+            "zero_dynamics_diverged": "joint rate above max_joint_rate: the zero dynamics diverges",
+            "body_hits_ground": "a joint of the body reached the ground",
+        }
+        raise SimulationFailure(name, phase, t, messages[name], state_fn(states[0]))
+    if raw.status == -1:
+        raise SimulationFailure(
+            "integration_failed", phase, t0 + raw.t[-1], raw.message, raw.y[:, -1]
+        )
+    raise SimulationFailure(limit_msg[0], phase, t0 + raw.t[-1], limit_msg[1], raw.y[:, -1])
+
+
+def simulate_stance(problem: HopProblem, t0: float = 0.0, foot_x: float = 0.0):
+    """Integrate the synchronized stance from ``problem.touchdown`` until takeoff.
+
+    Returns ``(PhaseResult, Slip)``; raises SimulationFailure.
+    """
+    ch, opt = problem.chain, problem.options
+    n = ch.n
+    q0, dq0 = problem.touchdown.q, problem.touchdown.dq
+    s0 = slip_initial_state(ch, q0, dq0)
+    slip = Slip.linear(ch.total_mass, float(s0[0]), problem.stiffness_per_mass, ch.gravity)
+    ctl = SynchronizationController(ch, slip, problem.gains)
+    r0 = slip.rest_length
+    heights0 = ch.joint_positions(q0)[1:, 1]
+
+    events = [
+        _event(lambda t, y: y[2 * n] - r0, 1.0),
+        _event(lambda t, y: ctl.conditioning(y[:n]) - opt.singular_tolerance, -1.0),
+        _event(lambda t, y: opt.max_joint_rate - np.max(np.abs(y[n : 2 * n])), -1.0),
+        _event(
+            lambda t, y: np.min(ch.joint_positions(y[:n])[1:, 1]) / np.min(heights0),
+            -1.0,
+        ),
+    ]
+    names = (
+        "takeoff",
+        "singular_decoupling",
+        "zero_dynamics_diverged",
+        "body_hits_ground",
+    )
+    y0 = np.concatenate((q0, dq0, s0))
+    raw = solve_ivp(
+        ctl.rhs,
+        (0.0, opt.max_stance_time),
+        y0,
+        method=opt.method,
+        rtol=opt.rtol,
+        atol=opt.atol,
+        max_step=opt.max_step,
+        events=events,
+        dense_output=True,
+    )
+    if raw.status != 1 or len(raw.t_events[0]) == 0:
+        _raise_from(
+            raw,
+            names,
+            "stance",
+            t0,
+            lambda y: y,
+            (
+                "no_takeoff",
+                f"the spring did not return to rest length within "
+                f"max_stance_time = {opt.max_stance_time} s",
+            ),
+        )
+    return PhaseResult("stance", t0, t0 + raw.t[-1], raw, ctl, foot_x), slip
+
+
+def simulate_flight(
+    problem: HopProblem, q: np.ndarray, dq: np.ndarray, t0: float, foot_x: float
+) -> tuple[PhaseResult, CubicProfile]:
+    """Integrate the flight from the takeoff state (q, q') with the foot at (foot_x, 0) at rest."""
+    ch, opt = problem.chain, problem.options
+    n = ch.n
+    target = problem.flight_target
+    c = ch.com(q)
+    vc = ch.com_velocity(q, dq)
+    if problem.flight_time is not None:
+        tf = problem.flight_time
+    else:
+        tf = ballistic_flight_time(c[1], vc[1], ch.com(target.q)[1], ch.gravity)
+        if not math.isfinite(tf):
+            raise SimulationFailure(
+                "no_flight",
+                "flight",
+                t0,
+                "the ballistic CoM never comes down to its height in the touchdown posture",
+                np.concatenate((q, dq)),
+            )
+    plan = CubicProfile.hermite(q[: n - 1], dq[: n - 1], target.q[: n - 1], target.dq[: n - 1], tf)
+    dyn = FlightDynamics(ch, plan)
+    y0 = np.array([q[-1], dq[-1], foot_x, 0.0, 0.0, 0.0])
+    _, _, _, af0, _ = dyn.solve(0.0, y0)
+    if not af0[1] > 0:
+        raise SimulationFailure(
+            "foot_does_not_lift",
+            "flight",
+            t0,
+            f"the flight plan accelerates the foot into the ground (y_f'' = {af0[1]:.4g} m/s^2)",
+            y0,
+        )
+
+    def joint_heights(tau, y):
+        qf, _, _ = dyn.full_state(tau, y)
+        return y[3] + ch.joint_positions(qf)[1:, 1]
+
+    def rates(tau, y):
+        _, dqf, _ = dyn.full_state(tau, y)
+        return opt.max_joint_rate - np.max(np.abs(dqf))
+
+    events = [
+        _event(lambda t, y: y[3], -1.0),
+        _event(rates, -1.0),
+        _event(lambda t, y: np.min(joint_heights(t, y)), -1.0),
+    ]
+    names = ("touchdown", "zero_dynamics_diverged", "body_hits_ground")
+    raw = solve_ivp(
+        dyn.rhs,
+        (0.0, opt.max_flight_time),
+        y0,
+        method=opt.method,
+        rtol=opt.rtol,
+        atol=opt.atol,
+        max_step=opt.max_step,
+        events=events,
+        dense_output=True,
+    )
+    if raw.status != 1 or len(raw.t_events[0]) == 0:
+        _raise_from(
+            raw,
+            names,
+            "flight",
+            t0,
+            lambda y: y,
+            (
+                "no_touchdown",
+                f"the foot did not reach the ground within "
+                f"max_flight_time = {opt.max_flight_time} s",
+            ),
+        )
+    return PhaseResult("flight", t0, t0 + raw.t[-1], raw, dyn, 0.0), plan
+
+
+def simulate_hop(problem: HopProblem, t0: float = 0.0, foot_x: float = 0.0) -> HopResult:
+    """Simulate one hop from ``problem.touchdown`` to the next touchdown.
+
+    Parameters
+    ----------
+    problem : HopProblem
+    t0 : float
+        s, time at touchdown.
+    foot_x : float
+        m, position of the foothold.
+
+    Raises
+    ------
+    SimulationFailure
+        With the kind, phase, time and state of the failure.
+    """
+    ch = problem.chain
+    n = ch.n
+    stance, slip = simulate_stance(problem, t0, foot_x)
+    yto = stance.final_state
+    q_to, dq_to = yto[:n], yto[n : 2 * n]
+    flight, plan = simulate_flight(problem, q_to, dq_to, stance.t1, foot_x)
+    dyn = flight.model
+    tau_td = flight.t1 - flight.t0
+    ytd = flight.final_state
+    q_td, dq_td, _ = dyn.full_state(tau_td, ytd)
+    target = problem.flight_target
+    foot_vel = ytd[4:6]
+    eq11 = np.array(
+        [
+            q_td[-1] - target.q[-1],
+            dq_td[-1] - target.dq[-1],
+            ytd[3],
+            foot_vel[1],
+            foot_vel[0],
+        ]
+    )
+    full = np.concatenate((q_td - target.q, dq_td - target.dq, foot_vel))
+    residual = {
+        "eq11": eq11.tolist(),
+        "eq11_labels": ["theta_top", "dtheta_top", "foot_y", "foot_vy", "foot_vx"],
+        "eq11_norm": float(np.linalg.norm(eq11)),
+        "full": full.tolist(),
+        "full_norm": float(np.linalg.norm(full)),
+        "touchdown_time_minus_plan_s": float(tau_td - plan.duration),
+    }
+    return HopResult(
+        problem=problem,
+        stance=stance,
+        flight=flight,
+        slip=slip,
+        plan=plan,
+        takeoff={
+            "time_s": stance.t1,
+            "theta": q_to.tolist(),
+            "dtheta": dq_to.tolist(),
+            "com_position": (ch.com(q_to) + [foot_x, 0.0]).tolist(),
+            "com_velocity": ch.com_velocity(q_to, dq_to).tolist(),
+        },
+        next_touchdown={
+            "time_s": flight.t1,
+            "theta": q_td.tolist(),
+            "dtheta": dq_td.tolist(),
+            "foot_position": ytd[2:4].tolist(),
+            "foot_velocity": foot_vel.tolist(),
+        },
+        residual=residual,
+    )
