@@ -25,7 +25,8 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.integrate import solve_ivp
+from scipy.integrate import OdeSolution, solve_ivp
+from scipy.optimize import OptimizeResult, brentq
 
 from slipgait.control.flight import CubicProfile, FlightDynamics, ballistic_flight_time
 from slipgait.control.sync import (
@@ -292,7 +293,7 @@ def _event(fun, direction: float):
 def _raise_from(raw, names, phase, t0, state_fn, limit_msg):
     """Translate a terminal failure event (or a timeout) of ``raw`` into SimulationFailure."""
     for name, times, states in zip(names, raw.t_events, raw.y_events, strict=True):
-        if name in ("takeoff", "touchdown") or len(times) == 0:
+        if name in ("takeoff", "touchdown", "foot_minimum") or len(times) == 0:
             continue
         t = t0 + times[0]
         messages = {
@@ -320,14 +321,23 @@ def simulate_stance(problem: HopProblem, t0: float = 0.0, foot_x: float = 0.0):
     slip = Slip.linear(ch.total_mass, float(s0[0]), problem.stiffness_per_mass, ch.gravity)
     ctl = SynchronizationController(ch, slip, problem.gains)
     r0 = slip.rest_length
-    heights0 = ch.joint_positions(q0)[1:, 1]
+    rc0 = ctl.conditioning(q0)
+    if rc0 < opt.singular_tolerance:
+        raise SimulationFailure(
+            "singular_decoupling",
+            "stance",
+            t0,
+            f"the decoupling matrix of eq. 31 is near-singular at touchdown "
+            f"(sigma_min/sigma_max = {rc0:.3g} < {opt.singular_tolerance:.3g})",
+            np.concatenate((q0, dq0, s0)),
+        )
 
     events = [
         _event(lambda t, y: y[2 * n] - r0, 1.0),
         _event(lambda t, y: ctl.conditioning(y[:n]) - opt.singular_tolerance, -1.0),
         _event(lambda t, y: opt.max_joint_rate - np.max(np.abs(y[n : 2 * n])), -1.0),
         _event(
-            lambda t, y: np.min(ch.joint_positions(y[:n])[1:, 1]) / np.min(heights0),
+            lambda t, y: np.min(ch.joint_positions(y[:n])[1:, 1]),
             -1.0,
         ),
     ]
@@ -409,24 +419,99 @@ def simulate_flight(
 
     events = [
         _event(lambda t, y: y[3], -1.0),
+        _event(lambda t, y: y[5] + _FOOT_MIN_OFFSET, 1.0),
         _event(rates, -1.0),
         _event(lambda t, y: np.min(joint_heights(t, y)), -1.0),
     ]
-    names = ("touchdown", "zero_dynamics_diverged", "body_hits_ground")
-    raw = solve_ivp(
-        dyn.rhs,
-        (0.0, opt.max_flight_time),
-        y0,
-        method=opt.method,
-        rtol=opt.rtol,
-        atol=opt.atol,
-        max_step=opt.max_step,
-        events=events,
-        dense_output=True,
+    names = ("touchdown", "foot_minimum", "zero_dynamics_diverged", "body_hits_ground")
+    raw = _integrate_flight(dyn.rhs, y0, opt, events, names, t0)
+    return PhaseResult("flight", t0, t0 + raw.t[-1], raw, dyn, 0.0), plan
+
+
+_FOOT_MIN_OFFSET = 1e-12
+"""m/s. The foot-minimum guard is y_f' + this: positive at takeoff, where y_f' = 0 exactly, so
+that the guard does not fire at the start (scipy counts a guard that starts at 0 as crossing)."""
+_RESTART_DELAY = 1e-9
+"""s. After a minimum above the ground, integration restarts this much later (state from the
+dense output) so that the guard starts strictly positive."""
+
+
+def _foot_height(t: float, sol) -> float:
+    return sol(t)[3]
+
+
+def _integrate_flight(rhs, y0, opt: SimulationOptions, events, names, t0: float):
+    """Integrate the flight until the foot reaches the ground, robust to grazing contact.
+
+    A foot that lands (nearly) at rest touches the ground tangentially, so ``y_f`` may dip
+    below zero and come back within one step, and a sign-change guard alone would miss it.  A
+    second terminal guard stops at every minimum of the foot height (``y_f' = 0``, direction
+    +1, offset by ``_FOOT_MIN_OFFSET``); at a minimum at or below ``contact_tolerance`` the
+    touchdown is the first root of ``y_f`` before it (brentq on the dense output), or the
+    minimum itself when it only grazes.  A minimum above the ground restarts the integration
+    just after it.
+
+    Returns an OptimizeResult with the fields of solve_ivp's (``t``, ``y``, ``sol``,
+    ``t_events``, ``y_events``, ``nfev``, ``status``, ``message``) over the whole flight, cut at
+    the touchdown, and ``segments``, the raw results of every restart.
+    """
+    contact_tolerance = 1e-10  # m: a minimum this close to the ground is a contact
+    t_start, y_start = 0.0, y0
+    segments = []
+    t_td = None
+    while True:
+        raw = solve_ivp(
+            rhs,
+            (t_start, opt.max_flight_time),
+            y_start,
+            method=opt.method,
+            rtol=opt.rtol,
+            atol=opt.atol,
+            max_step=opt.max_step,
+            events=events,
+            dense_output=True,
+        )
+        segments.append(raw)
+        if raw.status != 1:
+            break
+        if len(raw.t_events[0]):
+            t_td = raw.t_events[0][0]
+            break
+        if len(raw.t_events[1]) == 0:
+            break  # another (failure) guard
+        t_min = raw.t_events[1][0]
+        y_min = raw.y_events[1][0]
+        if y_min[3] <= contact_tolerance:
+            t_td = t_min
+            if y_min[3] < 0:
+                t_td = brentq(_foot_height, raw.t[-2], t_min, args=(raw.sol,), xtol=1e-15)
+            break
+        t_start = t_min + _RESTART_DELAY
+        y_start = raw.sol(t_start)
+    ts = np.concatenate([seg.sol.ts[:-1] for seg in segments] + [segments[-1].sol.ts[-1:]])
+    sol = OdeSolution(ts, [f for seg in segments for f in seg.sol.interpolants])
+    t_all = np.concatenate([seg.t for seg in segments])
+    y_all = np.concatenate([seg.y for seg in segments], axis=1)
+    t_events = [np.concatenate([seg.t_events[i] for seg in segments]) for i in range(len(names))]
+    y_events = [
+        np.concatenate([seg.y_events[i].reshape(-1, y0.size) for seg in segments])
+        for i in range(len(names))
+    ]
+    last = segments[-1]
+    result = OptimizeResult(
+        t=t_all,
+        y=y_all,
+        sol=sol,
+        t_events=t_events,
+        y_events=y_events,
+        nfev=sum(seg.nfev for seg in segments),
+        status=last.status,
+        message=last.message,
+        segments=segments,
     )
-    if raw.status != 1 or len(raw.t_events[0]) == 0:
+    if t_td is None:  # the last segment ended on a failure guard or at max_flight_time
         _raise_from(
-            raw,
+            last,
             names,
             "flight",
             t0,
@@ -437,7 +522,13 @@ def simulate_flight(
                 f"max_flight_time = {opt.max_flight_time} s",
             ),
         )
-    return PhaseResult("flight", t0, t0 + raw.t[-1], raw, dyn, 0.0), plan
+    y_td = sol(t_td)
+    keep = t_all < t_td
+    result.t = np.append(t_all[keep], t_td)
+    result.y = np.column_stack((y_all[:, keep], y_td))
+    result.t_events[0] = np.array([t_td])
+    result.y_events[0] = y_td[None, :]
+    return result
 
 
 def simulate_hop(problem: HopProblem, t0: float = 0.0, foot_x: float = 0.0) -> HopResult:
