@@ -22,6 +22,7 @@ def hop_report(summary: dict) -> str:
     )
     peak_tau = max(abs(torque[0]), abs(torque[1]))
     compression = s["slip_r_range_m"][1] - s["slip_r_range_m"][0]
+    sweep = s["slip_phi_range_rad"][1] - s["slip_phi_range_rad"][0]
     rows = [
         (
             "cycle time (s)",
@@ -47,7 +48,9 @@ def hop_report(summary: dict) -> str:
             "SLIP angle (rad)",
             _rng(p["slip_phi_range_rad"]),
             _rng(s["slip_phi_range_rad"], "{:.3f}"),
-            "our stance sweeps symmetrically about the vertical",
+            f"our leg sweeps {sweep:.3f} rad ({s['slip_phi_range_rad'][0]:.3f} to "
+            f"{s['slip_phi_range_rad'][1]:.3f}); the paper's 0.35 rad sweep belongs to a longer, "
+            "faster stride than this slow near-periodic hop",
         ),
         (
             "peak vertical ground force (N)",
