@@ -27,6 +27,8 @@ EPILOG = """exit status: 0 success; 2 bad input (one line naming the field and t
 def build_parser() -> argparse.ArgumentParser:
     from slipgait.cli import config_cmd, hop_cmd
 
+    commands = [hop_cmd, config_cmd]
+
     parser = argparse.ArgumentParser(
         prog="slipgait",
         description="Gait synthesis for bipedal hopping by synchronizing a multi-link biped "
@@ -34,7 +36,7 @@ def build_parser() -> argparse.ArgumentParser:
         epilog=EPILOG,
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in (hop_cmd, config_cmd):
+    for module in commands:
         module.register(sub)
     return parser
 
