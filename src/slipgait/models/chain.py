@@ -44,6 +44,7 @@ call) so a compiled path can take them over; :class:`PlanarChain` binds them to 
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -90,7 +91,7 @@ class Link:
     def __post_init__(self) -> None:
         for key in ("mass", "length", "com_distance", "inertia"):
             value = getattr(self, key)
-            if not isinstance(value, (int, float)) or isinstance(value, bool):
+            if not isinstance(value, numbers.Real) or isinstance(value, bool):
                 raise ConfigError(key, f"expected a number, got {value!r}")
             if not math.isfinite(value):
                 raise ConfigError(key, f"must be finite, got {value}")
