@@ -46,13 +46,13 @@ def test_hop_writes_contract(hop_run):
     header, rows = read_csv(hop_run / "trajectory.csv")
     assert header[: len(REQUIRED_COLUMNS)] == REQUIRED_COLUMNS
     summary = json.loads((hop_run / "summary.json").read_text())
-    for key in SUMMARY_KEYS:
+    for key in [*SUMMARY_KEYS, "floquet_multipliers", "stable"]:
         assert key in summary, key
     t = np.array([float(r[0]) for r in rows])
     assert np.max(np.diff(t)) <= 1 / 2000 + 1e-12  # 2 kHz or finer
     phases = {r[2] for r in rows}
     assert phases == {"stance", "flight"}
-    assert {r[1] for r in rows} == {"0"}
+    assert {r[1] for r in rows} == {"0", "1", "2", "3", "4"}  # 5 hops by default
     # at least 12 significant digits: the time column of a 10 kHz grid has them
     digits = max(len(r[3].replace("-", "").replace(".", "").lstrip("0")) for r in rows[:50])
     assert digits >= 12
@@ -73,6 +73,27 @@ def test_hop_writes_contract(hop_run):
     ):
         assert (hop_run / "figures" / name).stat().st_size > 1000, name
     assert "paper" in (hop_run / "report.md").read_text()
+
+
+def test_default_run_is_the_periodic_gait(hop_run):
+    """Issue 3: residual <= 1e-10, touchdown states of hops 0..4 agree to 1e-8, gait.json."""
+    gait = json.loads((hop_run / "gait.json").read_text())
+    assert gait["residual"] <= 1e-10
+    for key in ("touchdown_state", "flight_time_s", "flight_polynomials", "floquet_multipliers"):
+        assert key in gait
+    coeffs = np.array(gait["flight_polynomials"]["coefficients"])
+    assert coeffs.shape == (2, 4)
+    # the cubic ends at the touchdown angles at tau = T_f (eq. 7), independently evaluated
+    tf = gait["flight_time_s"]
+    ends = coeffs @ np.array([1.0, tf, tf**2, tf**3])
+    np.testing.assert_allclose(ends, gait["touchdown_state"]["theta_rad"][:2], atol=1e-12)
+    summary = json.loads((hop_run / "summary.json").read_text())
+    states = np.array(summary["touchdown_states"])
+    assert states.shape == (6, 6)  # the start and the 5 touchdowns after it
+    # 1e-8: the issue's bound (a periodic orbit re-simulated with event touchdowns)
+    assert np.max(np.abs(states - states[0])) <= 1e-8
+    mags = [m["abs"] for m in summary["floquet_multipliers"]]
+    assert summary["stable"] == all(m < 1 for m in mags)
 
 
 def test_zero_ankle_torque_from_written_trajectory(hop_run):
@@ -108,7 +129,7 @@ def test_rerun_replaces_existing_dir_and_leaves_no_temporaries(tmp_path):
     out = tmp_path / "hop"
     out.mkdir()
     (out / "stale.txt").write_text("old")
-    assert main(["hop", "--out", str(out), "--no-figures"]) == 0
+    assert main(["hop", "--out", str(out), "--no-figures", "--no-solve", "--hops", "1"]) == 0
     assert not (out / "stale.txt").exists()
     assert (out / "summary.json").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["hop"]
@@ -130,6 +151,7 @@ def test_config_file_is_used(tmp_path, capsys):
     data["output"]["figures"] = False
     data["output"]["animation"] = False
     data["simulation"]["max_flight_time"] = 0.01  # far too short: fails, proving it was read
+    data["gait"]["solve"] = False
     cfg = tmp_path / "c.toml"
     cfg.write_text(_dump(data))
     assert main(["hop", "--config", str(cfg), "--out", str(tmp_path / "o")]) == 3
@@ -226,7 +248,7 @@ def test_simulation_failure_exits_3_and_keeps_old_output(tmp_path, capsys):
     cfg = tmp_path / "t2.toml"
     cfg.write_text(
         "[touchdown]\ntheta = [0.3141592653589793, -0.5235987755982988, "
-        "0.39269908169872414]\ndtheta = [16.7, -13.7, 0.0]\n"
+        "0.39269908169872414]\ndtheta = [16.7, -13.7, 0.0]\n[gait]\nsolve = false\n"
     )
     code = main(["hop", "--config", str(cfg), "--out", str(out)])
     err = capsys.readouterr().err

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from slipgait.errors import ConfigError
 from slipgait.io.config import default_config, load_config
 
 
@@ -12,9 +13,11 @@ def register(sub) -> None:
     p = sub.add_parser(
         "hop",
         help="simulate the paper's case study (or --config FILE) and write results",
-        description="Simulate stance (SLIP-synchronized) -> takeoff -> flight (cubic "
-        "shank/thigh) -> touchdown and write trajectory.csv, summary.json, report.md and "
-        "figures/ into DIR. DIR is replaced only when the run succeeds.",
+        description="Solve for the periodic gait nearest the configured touchdown state (the "
+        "paper's case study by default), simulate N hops of it (stance SLIP-synchronized -> "
+        "takeoff -> flight with cubic shank/thigh -> touchdown) and write trajectory.csv, "
+        "summary.json, gait.json, report.md and figures/ into DIR. DIR is replaced only when "
+        "the run succeeds.",
     )
     p.add_argument(
         "--config", metavar="FILE", help="TOML configuration (see `slipgait config --default`)"
@@ -26,14 +29,39 @@ def register(sub) -> None:
         help="output directory (default: results/hop)",
     )
     p.add_argument("--no-figures", action="store_true", help="skip the figures and the animation")
+    p.add_argument(
+        "--hops", type=int, metavar="N", help="consecutive hops to simulate (default: gait.hops, 5)"
+    )
+    p.add_argument(
+        "--no-solve",
+        action="store_true",
+        help="simulate the configured touchdown state as given instead of solving for the "
+        "periodic gait nearest it",
+    )
+    p.add_argument(
+        "--perturb",
+        action="append",
+        metavar="NAME=VALUE",
+        help="start the hops off the periodic gait by VALUE (rad or rad/s) in NAME (theta1..3, "
+        "dtheta1..3); repeatable; writes figures/stability_perturbation.png",
+    )
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from slipgait.io.results import run_hop_job
+    from slipgait.io.results import parse_perturbation, run_hop_job
 
     config = load_config(args.config) if args.config else default_config()
-    summary = run_hop_job(config, Path(args.out), figures=not args.no_figures)
+    if args.hops is not None and args.hops < 1:
+        raise ConfigError("--hops", f"must be at least 1, got {args.hops}")
+    summary = run_hop_job(
+        config,
+        Path(args.out),
+        figures=not args.no_figures,
+        hops=args.hops,
+        solve=False if args.no_solve else None,
+        perturb=parse_perturbation(args.perturb),
+    )
     s = summary
     print(
         f"hop complete: cycle {s['cycle_time_s']:.4f} s (stance {s['stance_time_s']:.4f} s), "
@@ -41,4 +69,10 @@ def run(args: argparse.Namespace) -> int:
         f"hip {s['peak_abs_tau_hip_Nm']:.3g} N m, periodicity residual "
         f"{s['periodicity_residual']:.2e}; wrote {args.out}"
     )
+    if "floquet_multipliers" in s:
+        mags = ", ".join(f"{m['abs']:.3g}" for m in s["floquet_multipliers"])
+        print(
+            f"periodic gait: residual {s['gait_residual']:.2e}, |multipliers| {mags} "
+            f"({'stable' if s['stable'] else 'unstable'}); {s['hops']} hops"
+        )
     return 0

@@ -24,6 +24,7 @@ from typing import Any
 
 import tomlkit
 
+from slipgait.analysis.periodic import DEFAULT_FREE, GAIT_VARIABLES
 from slipgait.control.sync import SyncGains
 from slipgait.errors import ConfigError
 from slipgait.models.chain import Link, PlanarChain
@@ -32,6 +33,7 @@ from slipgait.simulation.hop import HopProblem, SimulationOptions, TouchdownStat
 __all__ = [
     "Config",
     "OutputOptions",
+    "GaitOptions",
     "DEFAULT_TOUCHDOWN",
     "default_config",
     "default_config_toml",
@@ -66,7 +68,7 @@ class OutputOptions:
     sample_rate_hz: float = 10_000.0
     figures: bool = True
     animation: bool = True
-    animation_fps: float = 100.0
+    animation_fps: float = 20.0
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.sample_rate_hz) and self.sample_rate_hz >= 2000):
@@ -82,11 +84,48 @@ class OutputOptions:
 
 
 @dataclass(frozen=True)
+class GaitOptions:
+    """How ``slipgait hop`` finds and runs the gait.
+
+    Attributes
+    ----------
+    solve : bool
+        Solve for the periodic gait nearest the touchdown state (True) or simulate the
+        touchdown state as given (False: the core single-hop behaviour).
+    hops : int
+        Consecutive hops to simulate (>= 1).
+    free : tuple of str
+        Gait variables the solver moves (the rest are held), from theta1..3, dtheta1..3,
+        flight_time.
+    tolerance : float
+        Required 2-norm of the eq. 11 residual.
+    """
+
+    solve: bool = True
+    hops: int = 5
+    free: tuple[str, ...] = DEFAULT_FREE
+    tolerance: float = 1e-10
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.hops, int) and not isinstance(self.hops, bool) and self.hops >= 1):
+            raise ConfigError("gait.hops", f"must be an integer >= 1, got {self.hops!r}")
+        bad = [v for v in self.free if v not in GAIT_VARIABLES]
+        if bad or not self.free or len(set(self.free)) != len(self.free):
+            raise ConfigError(
+                "gait.free",
+                f"expected distinct names from {', '.join(GAIT_VARIABLES)}, got {list(self.free)}",
+            )
+        if not (math.isfinite(self.tolerance) and self.tolerance > 0):
+            raise ConfigError("gait.tolerance", f"must be positive, got {self.tolerance!r}")
+
+
+@dataclass(frozen=True)
 class Config:
-    """A full configuration: the hop problem and the output options."""
+    """A full configuration: the hop problem, the gait options and the output options."""
 
     problem: HopProblem
     output: OutputOptions = OutputOptions()
+    gait: GaitOptions = GaitOptions()
 
 
 _UNITS = {
@@ -112,16 +151,33 @@ _UNITS = {
     "max_flight_time": "s, flight time limit (no touchdown -> failure)",
     "singular_tolerance": "1, stop when sigma_min/sigma_max of the decoupling matrix is below",
     "max_joint_rate": "rad/s, stop when a joint rate exceeds this (diverging zero dynamics)",
+    "contact_tolerance": "m, a foot whose lowest point comes this close to the ground lands there",
     "sample_rate_hz": "Hz, trajectory.csv rows per second (>= 2000), plus every event",
     "figures": "write the PNG figures",
     "animation": "write figures/hop.gif",
-    "animation_fps": "1/s, frames per second of the animation (real time)",
+    "animation_fps": "1/s, frames per second of the animation",
+    "solve": "solve for the periodic gait nearest the touchdown state (false: run it as given)",
+    "hops": "number of consecutive hops to simulate",
+    "free": "gait variables the solver moves (theta1..3, dtheta1..3, flight_time); rest held",
+    "tolerance": "1, required 2-norm of the eq. 11 residual (rad, rad/s, m, m/s mixed)",
 }
 
 
 def default_config() -> Config:
     """The paper's case study (Tables 1-2) with the default touchdown state."""
     return Config(HopProblem(PlanarChain.paper(), touchdown=DEFAULT_TOUCHDOWN))
+
+
+_SIMULATION_KEYS = (
+    "rtol",
+    "atol",
+    "max_step",
+    "max_stance_time",
+    "max_flight_time",
+    "singular_tolerance",
+    "max_joint_rate",
+    "contact_tolerance",
+)
 
 
 def _item(value, key):
@@ -161,17 +217,12 @@ def config_to_toml(cfg: Config) -> str:
             "target_theta": [] if p.target is None else list(p.target.theta),
             "target_dtheta": [] if p.target is None else list(p.target.dtheta),
         },
-        "simulation": {
-            key: getattr(p.options, key)
-            for key in (
-                "rtol",
-                "atol",
-                "max_step",
-                "max_stance_time",
-                "max_flight_time",
-                "singular_tolerance",
-                "max_joint_rate",
-            )
+        "simulation": {key: getattr(p.options, key) for key in _SIMULATION_KEYS},
+        "gait": {
+            "solve": cfg.gait.solve,
+            "hops": cfg.gait.hops,
+            "free": list(cfg.gait.free),
+            "tolerance": cfg.gait.tolerance,
         },
         "output": {
             key: getattr(cfg.output, key)
@@ -192,15 +243,8 @@ _SCHEMA: dict[str, set[str]] = {
     "controller": {"kp", "kd"},
     "touchdown": {"theta", "dtheta"},
     "flight": {"duration", "target_theta", "target_dtheta"},
-    "simulation": {
-        "rtol",
-        "atol",
-        "max_step",
-        "max_stance_time",
-        "max_flight_time",
-        "singular_tolerance",
-        "max_joint_rate",
-    },
+    "simulation": set(_SIMULATION_KEYS),
+    "gait": {"solve", "hops", "free", "tolerance"},
     "output": {"sample_rate_hz", "figures", "animation", "animation_fps"},
 }
 _LINK_KEYS = ("name", "mass", "length", "com_distance", "inertia")
@@ -359,7 +403,21 @@ def config_from_dict(data: dict) -> Config:
         flight_time=flight_time,
         options=options,
     )
-    return Config(problem, output)
+    gt = _table(data, "gait")
+    bg = base.gait
+    hops = gt.get("hops", bg.hops)
+    if isinstance(hops, bool) or not isinstance(hops, int):
+        raise ConfigError("gait.hops", f"expected an integer, got {hops!r}")
+    free = gt.get("free", list(bg.free))
+    if not isinstance(free, list) or not all(isinstance(v, str) for v in free):
+        raise ConfigError("gait.free", f"expected a list of names, got {free!r}")
+    gait = GaitOptions(
+        solve=_bool("gait.solve", gt.get("solve", bg.solve)),
+        hops=hops,
+        free=tuple(free),
+        tolerance=_number("gait.tolerance", gt.get("tolerance", bg.tolerance)),
+    )
+    return Config(problem, output, gait)
 
 
 def load_config(path: str | Path) -> Config:

@@ -372,6 +372,27 @@ class PlanarChain:
         orbital = self.m @ (pos[:, 0] * vel[:, 1] - pos[:, 1] * vel[:, 0])
         return float(orbital - self.inertia @ np.asarray(dq, float))
 
+    def foot_impact(
+        self, q: np.ndarray, dq: np.ndarray, foot_velocity: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Plastic impact of the foot on the ground (rigid, no slip, no bounce).
+
+        The free chain with velocity ``p- = (q', v_f)`` receives an impulse ``Lambda`` at the foot
+        that brings the foot to rest::
+
+            M (p+ - p-) = J^T Lambda,   J p+ = 0,   J = [0  I_2]
+
+        so ``Lambda = -(J M^-1 J^T)^-1 J p-``.  Returns ``(q'+, Lambda)`` (rad/s, N s).  With
+        ``v_f = 0`` it is the identity (the paper's impact-free touchdown).
+        """
+        n = self.n
+        mm = self.flight_mass_matrix(q)
+        p = np.concatenate((np.asarray(dq, float), np.asarray(foot_velocity, float)))
+        minv_jt = np.linalg.solve(mm, np.vstack((np.zeros((n, 2)), np.eye(2))))
+        impulse = -np.linalg.solve(minv_jt[n:], p[n:])
+        p_plus = p + minv_jt @ impulse
+        return p_plus[:n], impulse
+
     def ground_force(
         self,
         q: np.ndarray,

@@ -22,7 +22,7 @@ has an explicit direction, so the takeoff guard, which starts at zero, does not 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.integrate import OdeSolution, solve_ivp
@@ -45,6 +45,8 @@ __all__ = [
     "PhaseResult",
     "HopResult",
     "simulate_hop",
+    "simulate_hops",
+    "simulate_hops_until_failure",
     "validate_touchdown",
 ]
 
@@ -104,6 +106,11 @@ class SimulationOptions:
         Stop when sigma_min/sigma_max of the decoupling matrix falls below this.
     max_joint_rate : float
         rad/s, stop when any |q_i'| exceeds this (diverging zero dynamics).
+    contact_tolerance : float
+        m. A foot whose lowest point in flight comes within this height of the ground lands
+        there (a tangential touchdown, the no-impact landing of eq. 11).  The method's foot
+        arrives at rest at the bottom of a smooth minimum of its height, so without such a
+        tolerance an arbitrarily small perturbation decides between landing and flying on.
     """
 
     rtol: float = 1e-11
@@ -113,6 +120,7 @@ class SimulationOptions:
     max_flight_time: float = 1.0
     singular_tolerance: float = 1e-3
     max_joint_rate: float = 300.0
+    contact_tolerance: float = 1e-4
     method: str = "DOP853"
 
     def __post_init__(self) -> None:
@@ -124,6 +132,7 @@ class SimulationOptions:
             "max_flight_time",
             "singular_tolerance",
             "max_joint_rate",
+            "contact_tolerance",
         ):
             v = getattr(self, key)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
@@ -376,9 +385,20 @@ def simulate_stance(problem: HopProblem, t0: float = 0.0, foot_x: float = 0.0):
 
 
 def simulate_flight(
-    problem: HopProblem, q: np.ndarray, dq: np.ndarray, t0: float, foot_x: float
+    problem: HopProblem,
+    q: np.ndarray,
+    dq: np.ndarray,
+    t0: float,
+    foot_x: float,
+    until: str = "touchdown",
 ) -> tuple[PhaseResult, CubicProfile]:
-    """Integrate the flight from the takeoff state (q, q') with the foot at (foot_x, 0) at rest."""
+    """Integrate the flight from the takeoff state (q, q') with the foot at (foot_x, 0) at rest.
+
+    ``until="touchdown"`` stops when the foot reaches the ground (the physical hop);
+    ``until="plan_end"`` integrates to the end of the flight plan, tau = T_f, without a
+    touchdown guard: the state there is what eq. 11 tests, and it depends smoothly on the
+    touchdown state (the periodic-gait solver uses it).
+    """
     ch, opt = problem.chain, problem.options
     n = ch.n
     target = problem.flight_target
@@ -417,6 +437,25 @@ def simulate_flight(
         _, dqf, _ = dyn.full_state(tau, y)
         return opt.max_joint_rate - np.max(np.abs(dqf))
 
+    if until == "plan_end":
+        events = [_event(rates, -1.0), _event(lambda t, y: np.min(joint_heights(t, y)), -1.0)]
+        names = ("zero_dynamics_diverged", "body_hits_ground")
+        raw = solve_ivp(
+            dyn.rhs,
+            (0.0, plan.duration),
+            y0,
+            method=opt.method,
+            rtol=opt.rtol,
+            atol=opt.atol,
+            max_step=opt.max_step,
+            events=events,
+            dense_output=True,
+        )
+        if raw.status != 0:
+            _raise_from(raw, names, "flight", t0, lambda y: y, ("integration_failed", ""))
+        return PhaseResult("flight", t0, t0 + raw.t[-1], raw, dyn, 0.0), plan
+    if until != "touchdown":
+        raise ValueError(f"until: expected 'touchdown' or 'plan_end', got {until!r}")
     events = [
         _event(lambda t, y: y[3], -1.0),
         _event(lambda t, y: y[5] + _FOOT_MIN_OFFSET, 1.0),
@@ -446,16 +485,16 @@ def _integrate_flight(rhs, y0, opt: SimulationOptions, events, names, t0: float)
     A foot that lands (nearly) at rest touches the ground tangentially, so ``y_f`` may dip
     below zero and come back within one step, and a sign-change guard alone would miss it.  A
     second terminal guard stops at every minimum of the foot height (``y_f' = 0``, direction
-    +1, offset by ``_FOOT_MIN_OFFSET``); at a minimum at or below ``contact_tolerance`` the
-    touchdown is the first root of ``y_f`` before it (brentq on the dense output), or the
-    minimum itself when it only grazes.  A minimum above the ground restarts the integration
-    just after it.
+    +1, offset by ``_FOOT_MIN_OFFSET``); a minimum within ``contact_tolerance`` of the ground
+    is a tangential touchdown at the minimum; one further below is a touchdown at the first
+    root of ``y_f`` before it (brentq on the dense output).  A minimum above the ground
+    restarts the integration just after it.
 
     Returns an OptimizeResult with the fields of solve_ivp's (``t``, ``y``, ``sol``,
     ``t_events``, ``y_events``, ``nfev``, ``status``, ``message``) over the whole flight, cut at
     the touchdown, and ``segments``, the raw results of every restart.
     """
-    contact_tolerance = 1e-10  # m: a minimum this close to the ground is a contact
+    contact_tolerance = opt.contact_tolerance
     t_start, y_start = 0.0, y0
     segments = []
     t_td = None
@@ -482,8 +521,8 @@ def _integrate_flight(rhs, y0, opt: SimulationOptions, events, names, t0: float)
         t_min = raw.t_events[1][0]
         y_min = raw.y_events[1][0]
         if y_min[3] <= contact_tolerance:
-            t_td = t_min
-            if y_min[3] < 0:
+            t_td = t_min  # tangential contact: the foot lands (nearly) at rest
+            if y_min[3] < -contact_tolerance:  # it went through: the first root is the contact
                 t_td = brentq(_foot_height, raw.t[-2], t_min, args=(raw.sol,), xtol=1e-15)
             break
         t_start = t_min + _RESTART_DELAY
@@ -599,3 +638,61 @@ def simulate_hop(problem: HopProblem, t0: float = 0.0, foot_x: float = 0.0) -> H
         },
         residual=residual,
     )
+
+
+def simulate_hops(
+    problem: HopProblem, hops: int, target: TouchdownState | None = None
+) -> list[HopResult]:
+    """Simulate ``hops`` consecutive hops from ``problem.touchdown``.
+
+    Each next touchdown state starts the next stance (the SLIP is re-initialised from it,
+    eqs. 16-19).  A foot that lands moving is stopped by a plastic impact
+    (:meth:`PlanarChain.foot_impact`), whose impulse is recorded in ``next_touchdown``.  Every
+    flight is re-planned from its actual takeoff state toward ``target`` (default: the
+    problem's flight target) with the problem's flight-time rule.
+
+    Raises SimulationFailure for the first hop that fails; ``exc.hop`` is its index.
+    """
+    results, failure = simulate_hops_until_failure(problem, hops, target)
+    if failure is not None:
+        raise failure
+    return results
+
+
+def simulate_hops_until_failure(
+    problem: HopProblem, hops: int, target: TouchdownState | None = None
+) -> tuple[list[HopResult], SimulationFailure | None]:
+    """As :func:`simulate_hops`, but return the hops completed and the failure (or None)."""
+    if hops < 1:
+        raise ConfigError("--hops", f"must be at least 1, got {hops}")
+    chain = problem.chain
+    target = problem.flight_target if target is None else target
+    results: list[HopResult] = []
+    touchdown, t0, foot_x = problem.touchdown, 0.0, 0.0
+    for k in range(hops):
+        try:
+            hop = simulate_hop(replace(problem, touchdown=touchdown, target=target), t0, foot_x)
+        except SimulationFailure as exc:
+            exc.hop = k
+            exc.args = (f"hop {k}: {exc.args[0]}",)
+            return results, exc
+        except ConfigError as exc:  # the state reached is no valid touchdown (CoM moving away)
+            failure = SimulationFailure(
+                "invalid_touchdown",
+                "touchdown",
+                t0,
+                exc.reason,
+                np.concatenate((touchdown.theta, touchdown.dtheta)),
+            )
+            failure.hop = k
+            return results, failure
+        td = hop.next_touchdown
+        dq_plus, impulse = chain.foot_impact(
+            np.array(td["theta"]), np.array(td["dtheta"]), np.array(td["foot_velocity"])
+        )
+        td["dtheta_after_impact"] = dq_plus.tolist()
+        td["impact_impulse"] = impulse.tolist()
+        results.append(hop)
+        touchdown = TouchdownState(tuple(td["theta"]), tuple(float(v) for v in dq_plus))
+        t0, foot_x = hop.flight.t1, td["foot_position"][0]
+    return results, None

@@ -1,0 +1,410 @@
+r"""Periodic hopping: fixed points of the touchdown-to-touchdown map (paper sec. 2, eq. 11).
+
+Unknowns and conditions
+-----------------------
+A gait is the touchdown state ``x = (q_1..q_3, q_1'..q_3')`` (foot at rest on the ground) and the
+flight time ``T_f`` of the cubic shank/thigh profiles: 7 numbers.  The flight plan ends at the
+touchdown state itself, so at ``tau = T_f`` the shank and thigh angles and rates match by
+construction, and eq. 11 asks for the rest::
+
+    q_3(T_f) = q_3(0),  q_3'(T_f) = q_3'(0),  y_f(T_f) = 0,  y_f'(T_f) = 0,  x_f'(T_f) = 0
+
+Two of these five conditions are implied by the others when tracking is exact:
+
+* ``q_3'``: the angular momentum about the CoM is conserved over the whole hop (NOTES.md sec. 3)
+  and is linear in the rates, so once the angles and the other two rates match, so does q_3';
+* ``y_f``: the SLIP conserves energy over the stance and the CoM is ballistic in flight; with the
+  CoM velocity back to its touchdown value (``x_f' = y_f' = 0`` with the posture matched), the
+  CoM is back at its touchdown height, so the foot is on the ground.
+
+That leaves 3 independent conditions on 7 unknowns: periodic gaits form a 4-parameter family.
+The user holds some variables and frees the others (:data:`DEFAULT_FREE`: the torso angle, the
+three rates and the flight time, with the shank and thigh angles of Table 2 held); with more
+free variables than independent conditions, the damped Levenberg-Marquardt steps of
+``least_squares`` move little, and the solver converges to a periodic gait near the guess.  The
+residual is evaluated at ``tau = T_f`` (a smooth function of the unknowns) rather than at the
+touchdown event: a foot that lands at rest touches the ground tangentially, where the event time
+is not a differentiable function of the state.  After convergence the gait is re-simulated with
+the physical touchdown guard to check that the foot does not reach the ground early.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from scipy.optimize import OptimizeResult, least_squares
+
+from slipgait.errors import ConfigError, SimulationFailure
+from slipgait.simulation.hop import (
+    HopProblem,
+    TouchdownState,
+    simulate_flight,
+    simulate_stance,
+)
+
+__all__ = [
+    "GAIT_VARIABLES",
+    "DEFAULT_FREE",
+    "PeriodicGait",
+    "GaitSolveFailure",
+    "plan_end_residual",
+    "solve_equations",
+    "forward_difference_jacobian",
+    "return_map",
+    "floquet_multipliers",
+    "find_periodic_gait",
+]
+
+GAIT_VARIABLES = (
+    "theta1",
+    "theta2",
+    "theta3",
+    "dtheta1",
+    "dtheta2",
+    "dtheta3",
+    "flight_time",
+)
+"""Names of the gait unknowns: touchdown angles (rad), rates (rad/s), flight time (s)."""
+
+DEFAULT_FREE = ("theta3", "dtheta1", "dtheta2", "dtheta3", "flight_time")
+"""Free by default: everything but the shank and thigh angles (held at their guess)."""
+
+EQ11_LABELS = ("theta3", "dtheta3", "foot_y", "foot_vy", "foot_vx")
+_EQ11_SCALE = np.array([1.0, 0.1, 10.0, 1.0, 1.0])
+"""Weights of the eq. 11 components in the solver (1/rad, s/rad, 1/m, s/m, s/m): each about
+one for a 0.1 rad, 1 rad/s, 1 cm, 1 m/s mismatch on this 0.3 m biped.  The reported residual
+is the unweighted 2-norm."""
+
+
+class GaitSolveFailure(SimulationFailure):
+    """The fixed-point solver did not reach its tolerance (exit status 3 in the CLI)."""
+
+    def __init__(self, message: str, best: np.ndarray, residual: float, nfev: int) -> None:
+        self.best = best
+        self.residual = residual
+        self.nfev = nfev
+        super().__init__("no_periodic_gait", "solver", 0.0, message, best)
+
+
+def _split(x: np.ndarray) -> tuple[TouchdownState, float]:
+    return TouchdownState(tuple(x[:3]), tuple(x[3:6])), float(x[6])
+
+
+def _full(td: TouchdownState, tf: float) -> np.ndarray:
+    return np.array(list(td.theta) + list(td.dtheta) + [tf])
+
+
+def plan_end_residual(base: HopProblem, td: TouchdownState, flight_time: float):
+    """Eq. 11 evaluated at the end of the flight plan.
+
+    Returns ``(residual, info)``: the 5-vector (theta3 - theta3(0), dtheta3 - dtheta3(0),
+    y_f, y_f', x_f') at tau = T_f (rad, rad/s, m, m/s, m/s), and a dict with the states.
+    Raises SimulationFailure when the hop fails on the way.
+    """
+    problem = replace(base, touchdown=td, target=None, flight_time=flight_time)
+    n = problem.chain.n
+    stance, slip = simulate_stance(problem)
+    y_to = stance.final_state
+    flight, plan = simulate_flight(problem, y_to[:n], y_to[n : 2 * n], stance.t1, 0.0, "plan_end")
+    y = flight.final_state
+    q, dq, _ = flight.model.full_state(plan.duration, y)
+    res = np.array([q[-1] - td.theta[-1], dq[-1] - td.dtheta[-1], y[3], y[5], y[4]])
+    return res, {"stance": stance, "flight": flight, "plan": plan, "slip": slip}
+
+
+@dataclass(frozen=True)
+class PeriodicGait:
+    """A periodic hop: the solver's result.
+
+    Attributes
+    ----------
+    problem : HopProblem
+        The hop with ``touchdown`` the periodic state and ``flight_time`` T_f.
+    residual : float
+        Unweighted 2-norm of eq. 11 at tau = T_f.
+    residual_vector : tuple of float
+        Its components, :data:`EQ11_LABELS`.
+    free : tuple of str
+        The variables the solver moved.
+    iterations, map_evaluations : int
+        Solver iterations (Jacobian evaluations) and hop evaluations (all of them).
+    wall_time_s : float
+    raw : OptimizeResult
+        The raw ``scipy.optimize.least_squares`` output.
+    seed_scale : float
+        The rate scaling of the guess that the solver started from (1: the guess itself).
+    """
+
+    problem: HopProblem
+    residual: float
+    residual_vector: tuple[float, ...]
+    free: tuple[str, ...]
+    iterations: int
+    map_evaluations: int
+    wall_time_s: float
+    raw: OptimizeResult = field(repr=False)
+    seed_scale: float = 1.0
+
+    @property
+    def touchdown(self) -> TouchdownState:
+        return self.problem.touchdown
+
+    @property
+    def flight_time(self) -> float:
+        return float(self.problem.flight_time)
+
+
+def forward_difference_jacobian(fun, z: np.ndarray, f0: np.ndarray, rel_step: float = 1e-7):
+    """Forward-difference Jacobian of ``fun`` at ``z`` (``f0 = fun(z)``).
+
+    Steps ``h_k = rel_step * max(1, |z_k|)``: for a map evaluated to ~1e-13 (rtol 1e-11 with
+    bounded steps), h ~ 1e-7 balances truncation (~h |f''|) against round-off (~1e-13 / h).
+    """
+    jmat = np.empty((f0.size, z.size))
+    for k in range(z.size):
+        h = rel_step * max(1.0, abs(z[k]))
+        zk = z.copy()
+        zk[k] += h
+        jmat[:, k] = (fun(zk) - f0) / h
+    return jmat
+
+
+def solve_equations(fun, x0: np.ndarray, max_iterations: int = 50, failed_value: float = 1e3):
+    """Solve ``fun(x) = 0`` (m >= n equations, possibly dependent) by Levenberg-Marquardt.
+
+    ``scipy.optimize.least_squares(method="lm")`` with a forward-difference Jacobian
+    (:func:`forward_difference_jacobian`); a point where ``fun`` raises SimulationFailure gets
+    the residual ``failed_value`` in every component, so the trust region shrinks away from it.
+    With more unknowns than independent equations the damped steps stay small, and the solution
+    is one near ``x0`` (not necessarily the nearest).  Returns the raw OptimizeResult (``x``, ``fun``, ``nfev``, ``njev``).
+    """
+    x0 = np.asarray(x0, dtype=float)
+    m = None
+
+    def safe(z):
+        nonlocal m
+        try:
+            out = np.asarray(fun(z), dtype=float)
+        except SimulationFailure:
+            return np.full(m if m is not None else x0.size, failed_value)
+        m = out.size
+        return out
+
+    f_start = safe(x0)
+
+    def jac(z):
+        return forward_difference_jacobian(safe, z, safe(z))
+
+    if f_start.size < x0.size:  # lm needs m >= n: pad with zeros (they do not change the solution)
+        pad = x0.size - f_start.size
+
+        def padded(z):
+            return np.concatenate((safe(z), np.zeros(pad)))
+
+        def padded_jac(z):
+            return np.vstack((jac(z), np.zeros((pad, z.size))))
+
+        return least_squares(
+            padded,
+            x0,
+            jac=padded_jac,
+            method="lm",
+            xtol=1e-15,
+            ftol=1e-15,
+            gtol=1e-15,
+            max_nfev=max_iterations * (x0.size + 2),
+        )
+    return least_squares(
+        safe,
+        x0,
+        jac=jac,
+        method="lm",
+        xtol=1e-15,
+        ftol=1e-15,
+        gtol=1e-15,
+        max_nfev=max_iterations * (x0.size + 2),
+    )
+
+
+def _weighted(base, x_full):
+    td, tf = _split(x_full)
+    res, _ = plan_end_residual(base, td, tf)
+    return res * _EQ11_SCALE
+
+
+def _ballistic_guess(base: HopProblem, td: TouchdownState) -> float:
+    """Flight time of the ballistic rule after the stance from ``td`` (raises on failure)."""
+    problem = replace(base, touchdown=td, target=None, flight_time=None)
+    n = problem.chain.n
+    stance, _ = simulate_stance(problem)
+    y = stance.final_state
+    _, plan = simulate_flight(problem, y[:n], y[n : 2 * n], stance.t1, 0.0, "plan_end")
+    return plan.duration
+
+
+DEFAULT_SEED_SCALES = (1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3, 0.2)
+"""Rate scalings tried, in order, when the guess itself does not hop (see find_periodic_gait)."""
+
+
+def find_periodic_gait(
+    base: HopProblem,
+    guess: TouchdownState | None = None,
+    flight_time: float | None = None,
+    free: tuple[str, ...] = DEFAULT_FREE,
+    tol: float = 1e-10,
+    max_iterations: int = 40,
+    seed_scales: tuple[float, ...] = DEFAULT_SEED_SCALES,
+) -> PeriodicGait:
+    """Solve eq. 11 for a periodic gait by a Levenberg-Marquardt iteration.
+
+    Parameters
+    ----------
+    base : HopProblem
+        Model, gains and numerical options; its touchdown state is the default guess.
+    guess : TouchdownState, optional
+    flight_time : float, optional
+        s; default: the ballistic flight time after the guess's stance.
+    free : tuple of str
+        Names from :data:`GAIT_VARIABLES` that the solver moves; the others are held.
+    tol : float
+        Required unweighted 2-norm of eq. 11.
+    max_iterations : int
+        Per seed.
+    seed_scales : tuple of float
+        A guess whose stance does not complete (Table 2 as printed: its zero dynamics diverges)
+        cannot start a Newton iteration.  The solver then tries the guess with its rates scaled
+        by each of these factors in turn (same angles, slower touchdown) and solves from the
+        first seed that converges; ``PeriodicGait.seed_scale`` says which.
+
+    Raises
+    ------
+    GaitSolveFailure
+        With the best residual and where it stopped.
+    """
+    t_start = time.perf_counter()
+    bad = [name for name in free if name not in GAIT_VARIABLES]
+    if bad or not free:
+        raise ConfigError(
+            "free", f"unknown or empty gait variables {bad} (known: {', '.join(GAIT_VARIABLES)})"
+        )
+    guess = base.touchdown if guess is None else guess
+    idx = np.array([GAIT_VARIABLES.index(name) for name in free])
+    counter = {"n": 0}
+    best: tuple[float, np.ndarray, str] = (math.inf, _full(guess, math.nan), "no seed hopped")
+
+    for scale in seed_scales:
+        seed = TouchdownState(guess.theta, tuple(scale * v for v in guess.dtheta))
+        tf0 = flight_time
+        if tf0 is None:
+            counter["n"] += 1
+            try:
+                tf0 = _ballistic_guess(base, seed)
+            except SimulationFailure as exc:
+                if best[0] == math.inf:
+                    best = (
+                        math.inf,
+                        _full(seed, math.nan),
+                        f"seed x{scale}: {exc.kind} in {exc.phase} at t = {exc.time:.4g} s",
+                    )
+                continue
+        x_full0 = _full(seed, tf0)
+
+        def full_of(z, x_full0=x_full0):
+            x = x_full0.copy()
+            x[idx] = z
+            return x
+
+        def fun(z, full_of=full_of):
+            counter["n"] += 1
+            return _weighted(base, full_of(z))
+
+        raw = solve_equations(fun, x_full0[idx], max_iterations=max_iterations)
+        x_best = full_of(raw.x)
+        td, tf = _split(x_best)
+        try:
+            counter["n"] += 1
+            res, _ = plan_end_residual(base, td, tf)
+        except SimulationFailure as exc:
+            if best[0] == math.inf:
+                best = (
+                    math.inf,
+                    x_best,
+                    f"seed x{scale}: stopped on a state that fails ({exc.kind})",
+                )
+            continue
+        norm = float(np.linalg.norm(res))
+        if norm < best[0]:
+            best = (norm, x_best, f"seed x{scale}: {raw.message}")
+        if norm <= tol:
+            return PeriodicGait(
+                problem=replace(base, touchdown=td, target=None, flight_time=tf),
+                residual=norm,
+                residual_vector=tuple(float(v) for v in res),
+                free=tuple(free),
+                iterations=int(raw.njev if raw.njev is not None else raw.nfev),
+                map_evaluations=counter["n"],
+                wall_time_s=time.perf_counter() - t_start,
+                raw=raw,
+                seed_scale=scale,
+            )
+    raise GaitSolveFailure(
+        f"no periodic gait to {tol:g}: best eq. 11 residual {best[0]:.3e} ({best[2]}) after "
+        f"{counter['n']} hop evaluations",
+        best[1],
+        best[0],
+        counter["n"],
+    )
+
+
+def return_map(gait: PeriodicGait, theta, dtheta) -> np.ndarray:
+    """Touchdown-to-touchdown map of the closed loop around ``gait``, on the plan-end section.
+
+    From the touchdown state (theta, dtheta), stance synchronized with a SLIP re-initialised from
+    it, flight re-planned from the actual takeoff toward the gait's touchdown state (ballistic
+    flight time), and the state at the end of that plan with the foot stopped by a plastic impact
+    (:meth:`PlanarChain.foot_impact`).  Returns (theta, dtheta) of the next touchdown, shape (6,).
+
+    The section is the planned touchdown time rather than the touchdown event: at a gait whose
+    foot lands at rest the event is a grazing contact, where the event map is continuous but not
+    differentiable (a perturbation that lifts the foot by d delays the contact by O(sqrt(d))).
+    To first order the two agree whenever the foot lands with a non-zero vertical speed.
+    """
+    problem = replace(
+        gait.problem,
+        touchdown=TouchdownState(tuple(theta), tuple(dtheta)),
+        target=gait.touchdown,
+        flight_time=None,
+    )
+    n = problem.chain.n
+    stance, _ = simulate_stance(problem)
+    y_to = stance.final_state
+    flight, plan = simulate_flight(problem, y_to[:n], y_to[n : 2 * n], stance.t1, 0.0, "plan_end")
+    y = flight.final_state
+    q, dq, _ = flight.model.full_state(plan.duration, y)
+    dq_plus, _ = problem.chain.foot_impact(q, dq, y[4:6])
+    return np.concatenate((q, dq_plus))
+
+
+def floquet_multipliers(gait: PeriodicGait, step: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues of the linearized hop-to-hop map at ``gait`` (Floquet multipliers).
+
+    Central differences of :func:`return_map` with ``step`` (rad, rad/s) per coordinate:
+    truncation error ~ step^2 * |P'''| and round-off ~ 1e-13 / step, both below 1e-7 here.
+    Returns ``(multipliers, jacobian)``, multipliers sorted by decreasing magnitude.
+    """
+    x0 = np.concatenate((gait.touchdown.theta, gait.touchdown.dtheta))
+    jac = np.empty((x0.size, x0.size))
+    for k in range(x0.size):
+        h = step * max(1.0, abs(x0[k]))
+        xp, xm = x0.copy(), x0.copy()
+        xp[k] += h
+        xm[k] -= h
+        fp = return_map(gait, xp[:3], xp[3:])
+        fm = return_map(gait, xm[:3], xm[3:])
+        jac[:, k] = (fp - fm) / (2 * h)
+    mult = np.linalg.eigvals(jac)
+    order = np.argsort(-np.abs(mult))
+    return mult[order], jac
