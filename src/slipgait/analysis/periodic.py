@@ -32,7 +32,9 @@ from __future__ import annotations
 
 import math
 import time
+from concurrent.futures import Executor
 from dataclasses import dataclass, field, replace
+from functools import partial
 
 import numpy as np
 from scipy.optimize import OptimizeResult, least_squares
@@ -97,6 +99,17 @@ def _full(td: TouchdownState, tf: float) -> np.ndarray:
     return np.array(list(td.theta) + list(td.dtheta) + [tf])
 
 
+def _problem_at(base: HopProblem, td: TouchdownState, target, flight_time) -> HopProblem:
+    """``base`` at another touchdown state; a state that cannot start a stance (body below the
+    ground, CoM moving away from the foot) is a SimulationFailure of that trial point."""
+    try:
+        return replace(base, touchdown=td, target=target, flight_time=flight_time)
+    except ConfigError as exc:
+        raise SimulationFailure(
+            "invalid_touchdown", "touchdown", 0.0, str(exc), np.concatenate((td.theta, td.dtheta))
+        ) from None
+
+
 def plan_end_residual(base: HopProblem, td: TouchdownState, flight_time: float):
     """Eq. 11 evaluated at the end of the flight plan.
 
@@ -104,7 +117,7 @@ def plan_end_residual(base: HopProblem, td: TouchdownState, flight_time: float):
     y_f, y_f', x_f') at tau = T_f (rad, rad/s, m, m/s, m/s), and a dict with the states.
     Raises SimulationFailure when the hop fails on the way.
     """
-    problem = replace(base, touchdown=td, target=None, flight_time=flight_time)
+    problem = _problem_at(base, td, None, flight_time)
     n = problem.chain.n
     stance, slip = simulate_stance(problem)
     y_to = stance.final_state
@@ -112,7 +125,7 @@ def plan_end_residual(base: HopProblem, td: TouchdownState, flight_time: float):
     y = flight.final_state
     q, dq, _ = flight.model.full_state(plan.duration, y)
     res = np.array([q[-1] - td.theta[-1], dq[-1] - td.dtheta[-1], y[3], y[5], y[4]])
-    return res, {"stance": stance, "flight": flight, "plan": plan, "slip": slip}
+    return res, {"stance": stance, "flight": flight, "plan": plan, "slip": slip, "problem": problem}
 
 
 @dataclass(frozen=True)
@@ -157,68 +170,73 @@ class PeriodicGait:
         return float(self.problem.flight_time)
 
 
-def forward_difference_jacobian(fun, z: np.ndarray, f0: np.ndarray, rel_step: float = 1e-7):
+def forward_difference_jacobian(
+    fun, z: np.ndarray, f0: np.ndarray, rel_step: float = 1e-7, executor: Executor | None = None
+):
     """Forward-difference Jacobian of ``fun`` at ``z`` (``f0 = fun(z)``).
 
     Steps ``h_k = rel_step * max(1, |z_k|)``: for a map evaluated to ~1e-13 (rtol 1e-11 with
     bounded steps), h ~ 1e-7 balances truncation (~h |f''|) against round-off (~1e-13 / h).
+    The columns are independent evaluations; with an ``executor`` they run through
+    ``executor.map`` (``fun`` must then be picklable for a process pool).
     """
-    jmat = np.empty((f0.size, z.size))
-    for k in range(z.size):
-        h = rel_step * max(1.0, abs(z[k]))
-        zk = z.copy()
-        zk[k] += h
-        jmat[:, k] = (fun(zk) - f0) / h
-    return jmat
+    steps = rel_step * np.maximum(1.0, np.abs(z))
+    points = [z + steps[k] * np.eye(z.size)[k] for k in range(z.size)]
+    values = list(executor.map(fun, points)) if executor is not None else [fun(p) for p in points]
+    return np.column_stack([(v - f0) / h for v, h in zip(values, steps, strict=True)])
 
 
-def solve_equations(fun, x0: np.ndarray, max_iterations: int = 50, failed_value: float = 1e3):
-    """Solve ``fun(x) = 0`` (m >= n equations, possibly dependent) by Levenberg-Marquardt.
+class _Guarded:
+    """``fun`` with SimulationFailure mapped to a constant large residual (picklable)."""
+
+    def __init__(self, fun, size: int, failed_value: float) -> None:
+        self.fun, self.size, self.failed_value = fun, size, failed_value
+
+    def __call__(self, z):
+        try:
+            return np.asarray(self.fun(z), dtype=float)
+        except SimulationFailure:
+            return np.full(self.size, self.failed_value)
+
+
+def solve_equations(
+    fun,
+    x0: np.ndarray,
+    max_iterations: int = 50,
+    failed_value: float = 1e3,
+    executor: Executor | None = None,
+    size: int | None = None,
+):
+    """Solve ``fun(x) = 0`` (possibly dependent equations) by Levenberg-Marquardt.
 
     ``scipy.optimize.least_squares(method="lm")`` with a forward-difference Jacobian
-    (:func:`forward_difference_jacobian`); a point where ``fun`` raises SimulationFailure gets
-    the residual ``failed_value`` in every component, so the trust region shrinks away from it.
-    With more unknowns than independent equations the damped steps stay small, and the solution
-    is one near ``x0`` (not necessarily the nearest).  Returns the raw OptimizeResult (``x``, ``fun``, ``nfev``, ``njev``).
+    (:func:`forward_difference_jacobian`, its columns through ``executor`` when given); a point
+    where ``fun`` raises SimulationFailure gets the residual ``failed_value`` in every
+    component, so the step is rejected and the trust region shrinks away from it.  ``size``:
+    the number of equations (default: from a first evaluation).  With more unknowns than
+    independent equations the damped steps stay small, and the solution is one near ``x0``
+    (not necessarily the nearest).  Returns the raw OptimizeResult.
     """
     x0 = np.asarray(x0, dtype=float)
-    m = None
+    if size is None:
+        size = np.asarray(fun(x0), dtype=float).size
+    safe = _Guarded(fun, size, failed_value)
+    pad = max(0, x0.size - size)  # lm needs m >= n: zero rows do not change the solution
+    last: dict[bytes, np.ndarray] = {}
 
-    def safe(z):
-        nonlocal m
-        try:
-            out = np.asarray(fun(z), dtype=float)
-        except SimulationFailure:
-            return np.full(m if m is not None else x0.size, failed_value)
-        m = out.size
-        return out
-
-    f_start = safe(x0)
+    def value(z):
+        key = z.tobytes()
+        if key not in last:
+            last.clear()
+            last[key] = np.concatenate((safe(z), np.zeros(pad)))
+        return last[key]
 
     def jac(z):
-        return forward_difference_jacobian(safe, z, safe(z))
+        jmat = forward_difference_jacobian(safe, z, value(z)[:size], executor=executor)
+        return np.vstack((jmat, np.zeros((pad, z.size))))
 
-    if f_start.size < x0.size:  # lm needs m >= n: pad with zeros (they do not change the solution)
-        pad = x0.size - f_start.size
-
-        def padded(z):
-            return np.concatenate((safe(z), np.zeros(pad)))
-
-        def padded_jac(z):
-            return np.vstack((jac(z), np.zeros((pad, z.size))))
-
-        return least_squares(
-            padded,
-            x0,
-            jac=padded_jac,
-            method="lm",
-            xtol=1e-15,
-            ftol=1e-15,
-            gtol=1e-15,
-            max_nfev=max_iterations * (x0.size + 2),
-        )
     return least_squares(
-        safe,
+        value,
         x0,
         jac=jac,
         method="lm",
@@ -229,15 +247,65 @@ def solve_equations(fun, x0: np.ndarray, max_iterations: int = 50, failed_value:
     )
 
 
-def _weighted(base, x_full):
+GAIT_CONSTRAINTS = {
+    "flight-time": "s, flight time T_f",
+    "forward-speed": "m/s, step length / cycle time",
+    "hop-height": "m, rise of the CoM in flight above its takeoff height",
+}
+"""Gait quantities a family can be parametrized by (added as one more equation)."""
+
+
+def gait_quantity(name: str, info: dict) -> float:
+    """Value of a :data:`GAIT_CONSTRAINTS` quantity from a :func:`plan_end_residual` info."""
+    plan, stance, flight = info["plan"], info["stance"], info["flight"]
+    if name == "flight-time":
+        return plan.duration
+    if name == "forward-speed":
+        return flight.final_state[2] / (stance.duration + plan.duration)
+    if name == "hop-height":
+        problem = info["problem"]
+        n = problem.chain.n
+        y = stance.final_state
+        vy = problem.chain.com_velocity(y[:n], y[n : 2 * n])[1]
+        return vy * vy / (2.0 * problem.chain.gravity)
+    raise ConfigError(
+        "parameter", f"unknown gait quantity {name!r} (known: {list(GAIT_CONSTRAINTS)})"
+    )
+
+
+_CONSTRAINT_SCALE = {"flight-time": 10.0, "forward-speed": 10.0, "hop-height": 100.0}
+
+
+def gait_residual(base: HopProblem, x_full: np.ndarray, constraint=None) -> np.ndarray:
+    """Weighted eq. 11 residual at ``x_full`` (GAIT_VARIABLES order), plus an optional
+    ``constraint = (name, value)`` row ``scale * (gait_quantity(name) - value)``."""
     td, tf = _split(x_full)
-    res, _ = plan_end_residual(base, td, tf)
-    return res * _EQ11_SCALE
+    res, info = plan_end_residual(base, td, tf)
+    out = res * _EQ11_SCALE
+    if constraint is None:
+        return out
+    name, target = constraint
+    return np.append(out, _CONSTRAINT_SCALE[name] * (gait_quantity(name, info) - target))
+
+
+class _Reduced:
+    """z (free variables) -> gait_residual, picklable for process pools."""
+
+    def __init__(self, base, x_full0, idx, constraint) -> None:
+        self.base, self.x_full0, self.idx, self.constraint = base, x_full0, idx, constraint
+
+    def full(self, z):
+        x = self.x_full0.copy()
+        x[self.idx] = z
+        return x
+
+    def __call__(self, z):
+        return gait_residual(self.base, self.full(z), self.constraint)
 
 
 def _ballistic_guess(base: HopProblem, td: TouchdownState) -> float:
     """Flight time of the ballistic rule after the stance from ``td`` (raises on failure)."""
-    problem = replace(base, touchdown=td, target=None, flight_time=None)
+    problem = _problem_at(base, td, None, None)
     n = problem.chain.n
     stance, _ = simulate_stance(problem)
     y = stance.final_state
@@ -257,6 +325,8 @@ def find_periodic_gait(
     tol: float = 1e-10,
     max_iterations: int = 40,
     seed_scales: tuple[float, ...] = DEFAULT_SEED_SCALES,
+    constraint: tuple[str, float] | None = None,
+    executor: Executor | None = None,
 ) -> PeriodicGait:
     """Solve eq. 11 for a periodic gait by a Levenberg-Marquardt iteration.
 
@@ -278,6 +348,11 @@ def find_periodic_gait(
         cannot start a Newton iteration.  The solver then tries the guess with its rates scaled
         by each of these factors in turn (same angles, slower touchdown) and solves from the
         first seed that converges; ``PeriodicGait.seed_scale`` says which.
+    constraint : (name, value), optional
+        One more equation: the gait quantity ``name`` (:data:`GAIT_CONSTRAINTS`) equals
+        ``value``; used to follow a family of gaits along that quantity.
+    executor : concurrent.futures.Executor, optional
+        Runs the finite-difference columns of the Jacobian (independent hop evaluations).
 
     Raises
     ------
@@ -311,22 +386,17 @@ def find_periodic_gait(
                     )
                 continue
         x_full0 = _full(seed, tf0)
-
-        def full_of(z, x_full0=x_full0):
-            x = x_full0.copy()
-            x[idx] = z
-            return x
-
-        def fun(z, full_of=full_of):
-            counter["n"] += 1
-            return _weighted(base, full_of(z))
-
-        raw = solve_equations(fun, x_full0[idx], max_iterations=max_iterations)
-        x_best = full_of(raw.x)
+        fun = _Reduced(base, x_full0, idx, constraint)
+        size = 5 if constraint is None else 6
+        raw = solve_equations(
+            fun, x_full0[idx], max_iterations=max_iterations, executor=executor, size=size
+        )
+        counter["n"] += raw.nfev + (raw.njev or 0) * idx.size
+        x_best = fun.full(raw.x)
         td, tf = _split(x_best)
         try:
             counter["n"] += 1
-            res, _ = plan_end_residual(base, td, tf)
+            res, info = plan_end_residual(base, td, tf)
         except SimulationFailure as exc:
             if best[0] == math.inf:
                 best = (
@@ -336,6 +406,8 @@ def find_periodic_gait(
                 )
             continue
         norm = float(np.linalg.norm(res))
+        if constraint is not None:  # the family's parameter must hold as well
+            norm = max(norm, abs(gait_quantity(constraint[0], info) - constraint[1]))
         if norm < best[0]:
             best = (norm, x_best, f"seed x{scale}: {raw.message}")
         if norm <= tol:
@@ -372,11 +444,8 @@ def return_map(gait: PeriodicGait, theta, dtheta) -> np.ndarray:
     differentiable (a perturbation that lifts the foot by d delays the contact by O(sqrt(d))).
     To first order the two agree whenever the foot lands with a non-zero vertical speed.
     """
-    problem = replace(
-        gait.problem,
-        touchdown=TouchdownState(tuple(theta), tuple(dtheta)),
-        target=gait.touchdown,
-        flight_time=None,
+    problem = _problem_at(
+        gait.problem, TouchdownState(tuple(theta), tuple(dtheta)), gait.touchdown, None
     )
     n = problem.chain.n
     stance, _ = simulate_stance(problem)
@@ -388,23 +457,30 @@ def return_map(gait: PeriodicGait, theta, dtheta) -> np.ndarray:
     return np.concatenate((q, dq_plus))
 
 
-def floquet_multipliers(gait: PeriodicGait, step: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+def _return_map_flat(gait: PeriodicGait, x: np.ndarray) -> np.ndarray:
+    return return_map(gait, x[:3], x[3:])
+
+
+def floquet_multipliers(
+    gait: PeriodicGait, step: float = 1e-6, executor: Executor | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Eigenvalues of the linearized hop-to-hop map at ``gait`` (Floquet multipliers).
 
     Central differences of :func:`return_map` with ``step`` (rad, rad/s) per coordinate:
-    truncation error ~ step^2 * |P'''| and round-off ~ 1e-13 / step, both below 1e-7 here.
+    truncation error ~ step^2 (third derivative of P) and round-off ~ 1e-13 / step, both
+    below 1e-7 here.
+    The 12 evaluations are independent and run through ``executor`` when given.
     Returns ``(multipliers, jacobian)``, multipliers sorted by decreasing magnitude.
     """
     x0 = np.concatenate((gait.touchdown.theta, gait.touchdown.dtheta))
-    jac = np.empty((x0.size, x0.size))
-    for k in range(x0.size):
-        h = step * max(1.0, abs(x0[k]))
-        xp, xm = x0.copy(), x0.copy()
-        xp[k] += h
-        xm[k] -= h
-        fp = return_map(gait, xp[:3], xp[3:])
-        fm = return_map(gait, xm[:3], xm[3:])
-        jac[:, k] = (fp - fm) / (2 * h)
+    steps = step * np.maximum(1.0, np.abs(x0))
+    eye = np.eye(x0.size)
+    points = [x0 + steps[k] * eye[k] for k in range(x0.size)]
+    points += [x0 - steps[k] * eye[k] for k in range(x0.size)]
+    fun = partial(_return_map_flat, gait)
+    values = list(executor.map(fun, points)) if executor is not None else [fun(p) for p in points]
+    n = x0.size
+    jac = np.column_stack([(values[k] - values[n + k]) / (2 * steps[k]) for k in range(n)])
     mult = np.linalg.eigvals(jac)
     order = np.argsort(-np.abs(mult))
     return mult[order], jac

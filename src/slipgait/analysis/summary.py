@@ -10,7 +10,9 @@ Definitions (per hop, then over all hops where there are several):
   L itself is close to zero;
 * required friction coefficient: max |F_x / F_y| over stance samples with
   F_y > 1e-6 max F_y (the ratio tends to |tan psi| at both ends, where both vanish);
-* step length: foot displacement from one touchdown to the next; forward speed = step / cycle.
+* step length: foot displacement from one touchdown to the next; forward speed = step / cycle;
+* positive (negative) work: integral of the positive (negative) part of each joint's power
+  tau_j (q_j' - q_{j-1}'), per hop.
 """
 
 from __future__ import annotations
@@ -48,6 +50,22 @@ def _link_momentum_scale(chain, traj, rows) -> float:
         parts = chain.m * (pos[:, 0] * vel[:, 1] - pos[:, 1] * vel[:, 0]) - chain.inertia * dq
         scale = max(scale, float(np.abs(parts).sum()))
     return scale
+
+
+def _joint_work(chain, traj) -> tuple[float, float]:
+    """Positive and negative mechanical work of the joint motors over the trajectory, J.
+
+    Joint j (between links j-1 and j) has power tau_j (q_j' - q_{j-1}'); its positive part is
+    integrated by the trapezoid rule over the samples (the repeated event rows add nothing).
+    """
+    t = traj["t"]
+    pos = neg = 0.0
+    for j, name in enumerate(torque_names(chain)):
+        rel = traj[f"dtheta{j + 2}"] - traj[f"dtheta{j + 1}"]
+        power = traj[f"tau_{name}"] * rel
+        pos += float(np.trapezoid(np.maximum(power, 0.0), t))
+        neg += float(np.trapezoid(np.minimum(power, 0.0), t))
+    return pos, neg
 
 
 def summarize(hops: Sequence[HopResult], traj: dict[str, np.ndarray]) -> dict:
@@ -119,6 +137,9 @@ def summarize(hops: Sequence[HopResult], traj: dict[str, np.ndarray]) -> dict:
         "slip_stiffness_N_m": hops[0].slip.spring.stiffness,
         "solver_rhs_evaluations": int(sum(h.stance.raw.nfev + h.flight.raw.nfev for h in hops)),
     }
+    work_pos, work_neg = _joint_work(chain, traj)
+    out["positive_work_J"] = work_pos / len(hops)
+    out["negative_work_J"] = work_neg / len(hops)
     for name in names:
         tau = traj[f"tau_{name}"]
         out[f"peak_abs_tau_{name}_Nm"] = float(np.max(np.abs(tau)))

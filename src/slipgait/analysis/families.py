@@ -1,0 +1,263 @@
+"""Families of periodic gaits: natural-parameter continuation along one parameter.
+
+Periodic gaits form a 4-parameter family (:mod:`slipgait.analysis.periodic`).  A sweep follows
+it along one parameter: a gait quantity added as one more equation (flight time, forward speed,
+hop height; :data:`~slipgait.analysis.periodic.GAIT_CONSTRAINTS`) or a model parameter
+(``stiffness-per-mass``, the SLIP's k/m).  Each solution seeds the next (natural-parameter
+continuation with a secant predictor from the last two solutions).  The hop evaluations that are
+independent (the Jacobian's finite-difference columns, the multipliers' 12 perturbed maps) go
+through the ``concurrent.futures.Executor`` passed in, so another engine can be plugged in
+without touching the solver.
+
+Rows are appended to the CSV one at a time, flushed and synced, so an interrupted sweep keeps
+every row it computed; rerun with the same arguments it reads them back (dropping a partial last
+line), checks that they belong to the same sweep (``sweep.json`` holds a fingerprint of the
+arguments and the configuration) and continues from the last solved gait.  A step that fails is
+a row with ``status = failed`` and its ``reason``; the sweep goes on from the last good gait.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import math
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import Executor
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from slipgait.analysis.periodic import (
+    DEFAULT_FREE,
+    GAIT_CONSTRAINTS,
+    GAIT_VARIABLES,
+    PeriodicGait,
+    find_periodic_gait,
+    floquet_multipliers,
+)
+from slipgait.analysis.summary import summarize
+from slipgait.analysis.trajectory import sample_hops, torque_names
+from slipgait.errors import ConfigError, SimulationFailure
+from slipgait.simulation.hop import HopProblem, TouchdownState, simulate_hop
+
+__all__ = ["SWEEP_PARAMETERS", "SweepSpec", "gait_metrics", "run_sweep", "read_sweep"]
+
+SWEEP_PARAMETERS = {
+    **GAIT_CONSTRAINTS,
+    "stiffness-per-mass": "N/(kg m), k/m of the SLIP spring",
+}
+"""Parameters a sweep can follow, with their units."""
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """A sweep: ``parameter`` from :data:`SWEEP_PARAMETERS` over ``values``.
+
+    Attributes
+    ----------
+    parameter : str
+    values : tuple of float
+        In the parameter's unit, in the order they are followed.
+    free : tuple of str
+        Gait variables the solver moves (with a gait-quantity parameter, one more equation).
+    tolerance : float
+        Required eq. 11 residual (and parameter mismatch).
+    """
+
+    parameter: str
+    values: tuple[float, ...]
+    free: tuple[str, ...] = DEFAULT_FREE
+    tolerance: float = 1e-10
+
+    def __post_init__(self) -> None:
+        if self.parameter not in SWEEP_PARAMETERS:
+            raise ConfigError(
+                "--parameter",
+                f"unknown parameter {self.parameter!r} (known: {', '.join(SWEEP_PARAMETERS)})",
+            )
+        if not self.values or not all(math.isfinite(v) for v in self.values):
+            raise ConfigError("--from/--to", "the sweep needs finite parameter values")
+        if self.parameter == "stiffness-per-mass" and min(self.values) <= 0:
+            raise ConfigError("--from/--to", "stiffness per mass must be positive")
+
+
+def _columns(chain) -> list[str]:
+    names = torque_names(chain)
+    return (
+        ["index", "parameter", "value", "status", "reason"]
+        + list(GAIT_VARIABLES)
+        + ["residual", "cycle_time_s", "stance_time_s", "step_length_m", "forward_speed_m_s"]
+        + [f"peak_abs_tau_{n}_Nm" for n in names]
+        + ["positive_work_J", "required_friction_coefficient", "min_stance_grf_y_N"]
+        + ["max_abs_multiplier", "stable"]
+        + [f"multiplier{k}_{part}" for k in range(6) for part in ("re", "im")]
+    )
+
+
+def gait_metrics(gait: PeriodicGait, executor: Executor | None = None) -> dict:
+    """The sweep table's numbers for one gait (one event-based hop and its multipliers)."""
+    hop = simulate_hop(replace(gait.problem, flight_time=None))
+    traj = sample_hops([hop], 2000.0)
+    s = summarize([hop], traj)
+    mult, _ = floquet_multipliers(gait, executor=executor)
+    out = {
+        "residual": gait.residual,
+        "cycle_time_s": s["cycle_time_s"],
+        "stance_time_s": s["stance_time_s"],
+        "step_length_m": s["step_length_m"],
+        "forward_speed_m_s": s["forward_speed_m_s"],
+        "positive_work_J": s["positive_work_J"],
+        "required_friction_coefficient": s["required_friction_coefficient"],
+        "min_stance_grf_y_N": s["min_stance_grf_y_N"],
+        "max_abs_multiplier": float(np.max(np.abs(mult))),
+        "stable": bool(np.all(np.abs(mult) < 1.0)),
+    }
+    for name in torque_names(gait.problem.chain):
+        out[f"peak_abs_tau_{name}_Nm"] = s[f"peak_abs_tau_{name}_Nm"]
+    for k, m in enumerate(mult):
+        out[f"multiplier{k}_re"] = float(m.real)
+        out[f"multiplier{k}_im"] = float(m.imag)
+    return out
+
+
+def _fingerprint(base: HopProblem, spec: SweepSpec) -> str:
+    text = json.dumps(
+        {
+            "spec": [spec.parameter, list(spec.values), list(spec.free), spec.tolerance],
+            "base": repr(base),
+        },
+        sort_keys=True,
+    )
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def read_sweep(path: Path) -> list[dict]:
+    """Rows of a sweep CSV as dicts of str; a partial last line (killed writer) is dropped."""
+    if not path.exists():
+        return []
+    text = path.read_text(encoding="utf-8")
+    if text and not text.endswith("\n"):
+        text = text[: text.rfind("\n") + 1]
+    rows = list(csv.DictReader(text.splitlines()))
+    return [r for r in rows if r.get("stable") is not None]
+
+
+def _fmt(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return "" if math.isnan(v) else f"{v:.15g}"
+    return str(v)
+
+
+def _seed(done: list[dict], k: int):
+    """Secant predictor from the last two solved rows before index ``k`` (or the last one)."""
+    ok = [r for r in done if r["status"] == "ok" and int(r["index"]) < k]
+    if not ok:
+        return None
+    xs = [np.array([float(r[v]) for v in GAIT_VARIABLES]) for r in ok[-2:]]
+    ps = [float(r["value"]) for r in ok[-2:]]
+    return xs, ps
+
+
+def run_sweep(
+    base: HopProblem,
+    spec: SweepSpec,
+    out_dir: Path,
+    executor: Executor | None = None,
+    progress: Callable[[int, int, dict], None] | None = None,
+) -> list[dict]:
+    """Follow the periodic gaits of ``base`` along ``spec``; rows go to out_dir/sweep.csv.
+
+    Returns all rows (previous ones read back when resuming), in order.
+    """
+    out_dir.mkdir(parents=True, exist_ok=True)
+    csv_path = out_dir / "sweep.csv"
+    meta_path = out_dir / "sweep.json"
+    fingerprint = _fingerprint(base, spec)
+    columns = _columns(base.chain)
+    if meta_path.exists():
+        meta = json.loads(meta_path.read_text())
+        if meta.get("fingerprint") != fingerprint:
+            raise ConfigError(
+                "--out", f"{out_dir} holds a sweep with other arguments; choose another directory"
+            )
+    else:
+        tmp = meta_path.with_suffix(".json.tmp")
+        tmp.write_text(
+            json.dumps(
+                {
+                    "fingerprint": fingerprint,
+                    "parameter": spec.parameter,
+                    "values": list(spec.values),
+                    "free": list(spec.free),
+                }
+            )
+        )
+        os.replace(tmp, meta_path)
+    done = read_sweep(csv_path)
+    if csv_path.exists():  # rewrite without a partial last line, then append
+        with csv_path.open("w", encoding="utf-8", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=columns, lineterminator="\n")
+            writer.writeheader()
+            writer.writerows(done)
+    else:
+        with csv_path.open("w", encoding="utf-8", newline="") as fh:
+            csv.DictWriter(fh, fieldnames=columns, lineterminator="\n").writeheader()
+    done_idx = {int(r["index"]) for r in done}
+    for k, value in enumerate(spec.values):
+        if k in done_idx:
+            continue
+        problem = base
+        constraint = None
+        if spec.parameter == "stiffness-per-mass":
+            problem = replace(base, stiffness_per_mass=value)
+        else:
+            constraint = (spec.parameter, value)
+        seed = _seed(done, k)
+        guess, tf = base.touchdown, None
+        if seed is not None:
+            xs, ps = seed
+            x = xs[-1]
+            if len(xs) == 2 and ps[1] != ps[0]:  # secant predictor
+                x = xs[1] + (xs[1] - xs[0]) * (value - ps[1]) / (ps[1] - ps[0])
+            guess = TouchdownState(tuple(x[:3]), tuple(x[3:6]))
+            tf = float(x[6])
+        row = {c: "" for c in columns}
+        row.update(index=k, parameter=spec.parameter, value=value)
+        try:
+            gait = find_periodic_gait(
+                problem,
+                guess=guess,
+                flight_time=tf,
+                free=spec.free,
+                tol=spec.tolerance,
+                constraint=constraint,
+                executor=executor,
+                seed_scales=(1.0,),
+            )
+            x = np.concatenate((gait.touchdown.theta, gait.touchdown.dtheta, [gait.flight_time]))
+            row.update(dict(zip(GAIT_VARIABLES, x.tolist(), strict=True)))
+            row.update(gait_metrics(gait, executor))
+            row.update(status="ok")
+        except SimulationFailure as exc:
+            row.update(status="failed", reason=str(exc).replace("\n", " ")[:300])
+        line = {c: _fmt(row[c]) for c in columns}
+        with csv_path.open("a", encoding="utf-8", newline="") as fh:
+            csv.DictWriter(fh, fieldnames=columns, lineterminator="\n").writerow(line)
+            fh.flush()
+            os.fsync(fh.fileno())
+        done.append(line)
+        if progress is not None:
+            progress(k, len(spec.values), line)
+    return sorted(done, key=lambda r: int(r["index"]))
+
+
+def sweep_values(start: float, stop: float, steps: int) -> Sequence[float]:
+    """``steps`` evenly spaced values from ``start`` to ``stop`` (both included)."""
+    if steps < 1:
+        raise ConfigError("--steps", f"must be at least 1, got {steps}")
+    return tuple(float(v) for v in np.linspace(start, stop, steps))
