@@ -93,3 +93,80 @@ def test_bad_parameter():
     with pytest.raises(ConfigError) as info:
         SweepSpec("leg-colour", (1.0,))
     assert info.value.field == "--parameter"
+
+
+def test_optimize_reduces_peak_torque_and_stays_periodic():
+    from slipgait.analysis.optimize import optimize_gait
+
+    result = optimize_gait(
+        BASE,
+        "peak-torque",
+        friction_limit=1.0,
+        max_iterations=4,
+        free=("theta3", "dtheta1", "dtheta2", "dtheta3", "flight_time"),
+    )
+    ref, opt = result["reference"], result["optimum"]
+    assert opt["residual"] <= 1e-10  # the optimum is polished to a periodic gait
+    assert opt["objective_value"] <= ref["objective_value"]  # never worse than the reference
+    assert result["reduction"] == pytest.approx(
+        (ref["objective_value"] - opt["objective_value"]) / ref["objective_value"]
+    )
+    assert opt["required_friction_coefficient"] <= 1.0
+    assert opt["min_stance_grf_y_N"] >= -1e-9  # unilateral contact (round-off at the ends)
+
+
+def test_cli_sweep_writes_table_and_figure(tmp_path, capsys):
+    from slipgait.cli import main
+
+    out = tmp_path / "sw"
+    code = main(
+        [
+            "gait",
+            "sweep",
+            "--parameter",
+            "flight-time",
+            "--from",
+            "0.114",
+            "--to",
+            "0.114",
+            "--steps",
+            "1",
+            "--out",
+            str(out),
+            "--workers",
+            "1",
+        ]
+    )
+    assert code == 0
+    rows = read_sweep(out / "sweep.csv")
+    assert len(rows) == 1 and rows[0]["status"] == "ok"
+    for key in (
+        "cycle_time_s",
+        "peak_abs_tau_knee_Nm",
+        "positive_work_J",
+        "required_friction_coefficient",
+        "min_stance_grf_y_N",
+        "multiplier0_re",
+    ):
+        assert rows[0][key] != ""
+    assert (out / "sweep.png").stat().st_size > 1000
+    assert (
+        main(
+            [
+                "gait",
+                "sweep",
+                "--parameter",
+                "flight-time",
+                "--from",
+                "0.1",
+                "--to",
+                "0.2",
+                "--steps",
+                "0",
+                "--out",
+                str(tmp_path / "x"),
+            ]
+        )
+        == 2
+    )
+    assert "--steps" in capsys.readouterr().err
