@@ -28,7 +28,7 @@ def hop_report(summary: dict) -> str:
             "cycle time (s)",
             f"{p['cycle_time_s']:.3g}",
             f"{s['cycle_time_s']:.4g}",
-            "set by the touchdown state: ours is a near-periodic hop with Table 2's shank/thigh "
+            "set by the touchdown state: this gait keeps Table 2's shank/thigh "
             "angles (Table 2 as printed diverges in stance)",
         ),
         (
@@ -50,7 +50,7 @@ def hop_report(summary: dict) -> str:
             _rng(s["slip_phi_range_rad"], "{:.3f}"),
             f"our leg sweeps {sweep:.3f} rad ({s['slip_phi_range_rad'][0]:.3f} to "
             f"{s['slip_phi_range_rad'][1]:.3f}); the paper's 0.35 rad sweep belongs to a longer, "
-            "faster stride than this slow near-periodic hop",
+            "faster stride than this slow hop",
         ),
         (
             "peak vertical ground force (N)",
@@ -74,7 +74,7 @@ def hop_report(summary: dict) -> str:
             f"the paper's peak |tau| is {66 / peak_tau:.0f}x ours; on links of 0.2-0.5 kg and "
             "0.1 m, tens of N m mean joint accelerations of thousands of rad/s^2, which only a "
             "stance close to the singular zero dynamics demands (Table 2 as printed passes such "
-            "torques on its way to diverging); this near-periodic hop needs about 1 N m",
+            "torques on its way to diverging); this gait needs about 1 N m",
         ),
         (
             "ground-force error biped vs SLIP (N)",
