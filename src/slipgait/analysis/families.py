@@ -4,7 +4,8 @@ Periodic gaits form a 4-parameter family (:mod:`slipgait.analysis.periodic`).  A
 it along one parameter: a gait quantity added as one more equation (flight time, forward speed,
 hop height; :data:`~slipgait.analysis.periodic.GAIT_CONSTRAINTS`) or a model parameter
 (``stiffness-per-mass``, the SLIP's k/m).  Each solution seeds the next (natural-parameter
-continuation with a secant predictor from the last two solutions).  The hop evaluations that are
+continuation with a secant predictor from the two nearest solutions), outward from the value
+nearest the starting gait's own.  The hop evaluations that are
 independent (the Jacobian's finite-difference columns, the multipliers' 12 perturbed maps) go
 through the ``concurrent.futures.Executor`` passed in, so another engine can be plugged in
 without touching the solver.
@@ -31,7 +32,6 @@ from pathlib import Path
 import numpy as np
 
 from slipgait.analysis.periodic import (
-    DEFAULT_FREE,
     GAIT_CONSTRAINTS,
     GAIT_VARIABLES,
     PeriodicGait,
@@ -61,15 +61,15 @@ class SweepSpec:
     parameter : str
     values : tuple of float
         In the parameter's unit, in the order they are followed.
-    free : tuple of str
-        Gait variables the solver moves (with a gait-quantity parameter, one more equation).
+    free : tuple of str, optional
+        Gait variables the solver moves; default :func:`default_sweep_free`.
     tolerance : float
         Required eq. 11 residual (and parameter mismatch).
     """
 
     parameter: str
     values: tuple[float, ...]
-    free: tuple[str, ...] = DEFAULT_FREE
+    free: tuple[str, ...] | None = None
     tolerance: float = 1e-10
 
     def __post_init__(self) -> None:
@@ -82,6 +82,27 @@ class SweepSpec:
             raise ConfigError("--from/--to", "the sweep needs finite parameter values")
         if self.parameter == "stiffness-per-mass" and min(self.values) <= 0:
             raise ConfigError("--from/--to", "stiffness per mass must be positive")
+        if self.free is None:
+            object.__setattr__(self, "free", default_sweep_free(self.parameter))
+        bad = [v for v in self.free if v not in GAIT_VARIABLES]
+        if bad or not self.free:
+            raise ConfigError(
+                "--free", f"unknown gait variables {bad} (known: {', '.join(GAIT_VARIABLES)})"
+            )
+
+
+def default_sweep_free(parameter: str) -> tuple[str, ...]:
+    """Free variables that make each step a square system, so that the branch is locally unique.
+
+    Three independent periodicity conditions (module periodic): with a gait-quantity parameter
+    (one more equation) four variables are free (theta3, dtheta1, dtheta2, flight_time; the
+    torso rate is held at its seed value), with a model parameter three (flight time held too).
+    With more free variables the solution set of each step is a curve, and successive steps may
+    land anywhere on it.
+    """
+    if parameter == "stiffness-per-mass":
+        return ("theta3", "dtheta1", "dtheta2")
+    return ("theta3", "dtheta1", "dtheta2", "flight_time")
 
 
 def _columns(chain) -> list[str]:
@@ -153,14 +174,38 @@ def _fmt(v) -> str:
     return str(v)
 
 
-def _seed(done: list[dict], k: int):
-    """Secant predictor from the last two solved rows before index ``k`` (or the last one)."""
-    ok = [r for r in done if r["status"] == "ok" and int(r["index"]) < k]
+def _seed(done: list[dict], value: float):
+    """The two solved rows nearest ``value`` (secant predictor), or the nearest one."""
+    ok = sorted(
+        (r for r in done if r["status"] == "ok"), key=lambda r: abs(float(r["value"]) - value)
+    )
     if not ok:
         return None
-    xs = [np.array([float(r[v]) for v in GAIT_VARIABLES]) for r in ok[-2:]]
-    ps = [float(r["value"]) for r in ok[-2:]]
+    near = ok[:2]
+    xs = [np.array([float(r[v]) for v in GAIT_VARIABLES]) for r in near]
+    ps = [float(r["value"]) for r in near]
     return xs, ps
+
+
+def _start_index(base: HopProblem, spec: SweepSpec) -> int:
+    """Index of the value nearest the starting gait's own value of the parameter: the sweep
+    goes outward from there, so that each step starts next to a solved gait."""
+    try:
+        if spec.parameter == "stiffness-per-mass":
+            own = base.stiffness_per_mass
+        else:
+            from slipgait.analysis.periodic import (
+                _ballistic_guess,
+                gait_quantity,
+                plan_end_residual,
+            )
+
+            tf = _ballistic_guess(base, base.touchdown)
+            _, info = plan_end_residual(base, base.touchdown, tf)
+            own = gait_quantity(spec.parameter, info)
+    except SimulationFailure:
+        return 0
+    return int(np.argmin(np.abs(np.array(spec.values) - own)))
 
 
 def run_sweep(
@@ -208,7 +253,10 @@ def run_sweep(
         with csv_path.open("w", encoding="utf-8", newline="") as fh:
             csv.DictWriter(fh, fieldnames=columns, lineterminator="\n").writeheader()
     done_idx = {int(r["index"]) for r in done}
-    for k, value in enumerate(spec.values):
+    i0 = _start_index(base, spec)
+    order = list(range(i0, len(spec.values))) + list(range(i0 - 1, -1, -1))
+    for k in order:
+        value = spec.values[k]
         if k in done_idx:
             continue
         problem = base
@@ -217,7 +265,7 @@ def run_sweep(
             problem = replace(base, stiffness_per_mass=value)
         else:
             constraint = (spec.parameter, value)
-        seed = _seed(done, k)
+        seed = _seed(done, value)
         guess, tf = base.touchdown, None
         if seed is not None:
             xs, ps = seed

@@ -44,6 +44,7 @@ from slipgait.simulation.hop import (
     HopProblem,
     TouchdownState,
     simulate_flight,
+    simulate_hop,
     simulate_stance,
 )
 
@@ -303,6 +304,21 @@ class _Reduced:
         return gait_residual(self.base, self.full(z), self.constraint)
 
 
+def _early_touchdown(base: HopProblem, td: TouchdownState, tf: float) -> str | None:
+    """Check a solved gait with the physical touchdown guard: the foot must not reach the
+    ground before the planned touchdown (eq. 11 is evaluated at tau = T_f and cannot see a foot
+    that dips through the ground earlier).  Returns a reason, or None when it lands as planned.
+    """
+    try:
+        hop = simulate_hop(_problem_at(base, td, None, tf))
+    except SimulationFailure as exc:
+        return f"the event-based hop fails ({exc.kind} in {exc.phase})"
+    early = tf - (hop.flight.t1 - hop.flight.t0)
+    if early > 1e-6:  # s; a landing at rest is located to ~1e-9 s
+        return f"the foot reaches the ground {early:.3g} s before the planned touchdown"
+    return None
+
+
 def _ballistic_guess(base: HopProblem, td: TouchdownState) -> float:
     """Flight time of the ballistic rule after the stance from ``td`` (raises on failure)."""
     problem = _problem_at(base, td, None, None)
@@ -411,6 +427,11 @@ def find_periodic_gait(
         if norm < best[0]:
             best = (norm, x_best, f"seed x{scale}: {raw.message}")
         if norm <= tol:
+            counter["n"] += 1
+            early = _early_touchdown(base, td, tf)
+            if early is not None:  # periodic on paper, but the foot hits the ground mid-flight
+                best = (norm, x_best, f"seed x{scale}: {early}")
+                continue
             return PeriodicGait(
                 problem=replace(base, touchdown=td, target=None, flight_time=tf),
                 residual=norm,

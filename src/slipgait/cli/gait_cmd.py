@@ -36,6 +36,12 @@ def register(sub) -> None:
     s.add_argument("--to", dest="stop", type=float, required=True, help="last value")
     s.add_argument("--steps", type=int, default=11, help="number of values (default 11)")
     s.add_argument(
+        "--free",
+        metavar="NAMES",
+        help="comma-separated gait variables the solver moves (default: a square system, "
+        "theta3,dtheta1,dtheta2,flight_time; without flight_time for stiffness-per-mass)",
+    )
+    s.add_argument(
         "--config",
         metavar="FILE",
         help="TOML configuration (its touchdown state is the first guess)",
@@ -92,7 +98,7 @@ def run_sweep_cmd(args: argparse.Namespace) -> int:
     spec = SweepSpec(
         args.parameter,
         tuple(sweep_values(args.start, args.stop, args.steps)),
-        free=config.gait.free,
+        free=tuple(args.free.split(",")) if args.free else None,
         tolerance=config.gait.tolerance,
     )
     out = Path(args.out or f"results/sweep-{args.parameter}")

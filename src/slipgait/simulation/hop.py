@@ -470,6 +470,8 @@ def simulate_flight(
 _FOOT_MIN_OFFSET = 1e-12
 """m/s. The foot-minimum guard is y_f' + this: positive at takeoff, where y_f' = 0 exactly, so
 that the guard does not fire at the start (scipy counts a guard that starts at 0 as crossing)."""
+_PENETRATION_ROUNDOFF = 1e-12
+"""m. A foot-height minimum this little below zero is round-off of a tangential landing."""
 _RESTART_DELAY = 1e-9
 """s. After a minimum above the ground, integration restarts this much later (state from the
 dense output) so that the guard starts strictly positive."""
@@ -485,9 +487,10 @@ def _integrate_flight(rhs, y0, opt: SimulationOptions, events, names, t0: float)
     A foot that lands (nearly) at rest touches the ground tangentially, so ``y_f`` may dip
     below zero and come back within one step, and a sign-change guard alone would miss it.  A
     second terminal guard stops at every minimum of the foot height (``y_f' = 0``, direction
-    +1, offset by ``_FOOT_MIN_OFFSET``); a minimum within ``contact_tolerance`` of the ground
-    is a tangential touchdown at the minimum; one further below is a touchdown at the first
-    root of ``y_f`` before it (brentq on the dense output).  A minimum above the ground
+    +1, offset by ``_FOOT_MIN_OFFSET``); a minimum below the ground means the foot went through
+    it between two steps: the touchdown is the first root of ``y_f`` before it (brentq on the
+    dense output); a minimum above the ground but within ``contact_tolerance`` is a tangential
+    touchdown at the minimum.  A minimum above the ground
     restarts the integration just after it.
 
     Returns an OptimizeResult with the fields of solve_ivp's (``t``, ``y``, ``sol``,
@@ -522,7 +525,7 @@ def _integrate_flight(rhs, y0, opt: SimulationOptions, events, names, t0: float)
         y_min = raw.y_events[1][0]
         if y_min[3] <= contact_tolerance:
             t_td = t_min  # tangential contact: the foot lands (nearly) at rest
-            if y_min[3] < -contact_tolerance:  # it went through: the first root is the contact
+            if y_min[3] < -_PENETRATION_ROUNDOFF:  # went through the ground: first root
                 t_td = brentq(_foot_height, raw.t[-2], t_min, args=(raw.sol,), xtol=1e-15)
             break
         t_start = t_min + _RESTART_DELAY

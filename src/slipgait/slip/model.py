@@ -16,7 +16,8 @@ Stance equations (eqs. 14-15, divided by m)::
     r''   = r phi'^2 - g cos phi + F(r) / m
     phi'' = (g sin phi - 2 r' phi') / r
 
-with ``F(r) = k (r0 - r)`` for the linear spring of the paper.  Stance ends at takeoff, when the
+with ``F(r) = k (r0 - r)`` for the linear spring of the paper (other laws: any
+:class:`SpringLaw`, e.g. :class:`PolynomialSpring`).  Stance ends at takeoff, when the
 spring is back at rest length moving outward (r = r0, r' > 0), where the ground force is zero.
 
 This module is the only implementation of the SLIP dynamics in the package: the
@@ -37,8 +38,12 @@ from slipgait.geometry import polar_outputs
 __all__ = [
     "SpringLaw",
     "LinearSpring",
+    "PolynomialSpring",
+    "polynomial_spring_force",
     "Slip",
     "stance_acceleration",
+    "polar_acceleration",
+    "linear_spring_force",
     "polar_to_cartesian",
     "cartesian_to_polar",
 ]
@@ -53,6 +58,14 @@ class SpringLaw(Protocol):
     def force(self, r: float) -> float: ...
 
     def potential(self, r: float) -> float: ...
+
+
+def linear_spring_force(r: float, stiffness: float, rest_length: float) -> float:
+    """N: k (r0 - r), the linear leg spring as a pure scalar function (compiled by the toolkit).
+
+    Positive (pushing the mass away from the foot) while the leg is compressed, r < r0.
+    """
+    return stiffness * (rest_length - r)
 
 
 @dataclass(frozen=True)
@@ -78,11 +91,62 @@ class LinearSpring:
 
     def force(self, r: float) -> float:
         """N: k (r0 - r)."""
-        return self.stiffness * (self.rest_length - r)
+        return linear_spring_force(r, self.stiffness, self.rest_length)
 
     def potential(self, r: float) -> float:
         """J: k (r - r0)^2 / 2."""
         return 0.5 * self.stiffness * (r - self.rest_length) ** 2
+
+
+def polynomial_spring_force(r: float, rest_length: float, coefficients) -> float:
+    """N: sum_i c_i (r0 - r)^i for i = 1..n (Horner), ``coefficients = (c_1, ..., c_n)``.
+
+    A pure scalar function (a tuple or a 1-D array of coefficients) compiled by the toolkit.
+    """
+    d = rest_length - r
+    f = 0.0
+    for i in range(len(coefficients) - 1, -1, -1):
+        f = (f + coefficients[i]) * d
+    return f
+
+
+@dataclass(frozen=True)
+class PolynomialSpring:
+    """Nonlinear leg spring F(r) = sum_i c_i (r0 - r)^i, i = 1..n.
+
+    ``coefficients = (c_1,)`` is the linear spring with k = c_1; ``(k, 0, k3)`` a hardening
+    spring.  The potential is V(r) = sum_i c_i (r0 - r)^(i+1) / (i+1), so F = -dV/dr.
+
+    Attributes
+    ----------
+    coefficients : tuple of float
+        c_i in N/m^i; c_1 > 0 (the spring resists a small compression), all finite.
+    rest_length : float
+        r0, m, > 0.
+    """
+
+    coefficients: tuple[float, ...]
+    rest_length: float
+
+    def __post_init__(self) -> None:
+        coeffs = tuple(float(c) for c in self.coefficients)
+        object.__setattr__(self, "coefficients", coeffs)
+        if not coeffs or not all(math.isfinite(c) for c in coeffs) or coeffs[0] <= 0:
+            raise ConfigError(
+                "coefficients", f"must be finite with c_1 > 0, got {self.coefficients!r}"
+            )
+        r0 = self.rest_length
+        if not (isinstance(r0, (int, float)) and math.isfinite(r0) and r0 > 0):
+            raise ConfigError("rest_length", f"must be a positive finite number, got {r0!r}")
+
+    def force(self, r: float) -> float:
+        """N: sum_i c_i (r0 - r)^i."""
+        return polynomial_spring_force(r, self.rest_length, self.coefficients)
+
+    def potential(self, r: float) -> float:
+        """J: sum_i c_i (r0 - r)^(i+1) / (i+1)."""
+        d = self.rest_length - r
+        return sum(c * d ** (i + 2) / (i + 2) for i, c in enumerate(self.coefficients))
 
 
 @dataclass(frozen=True)
@@ -146,18 +210,36 @@ class Slip:
         return kinetic + self.mass * self.gravity * r * math.cos(phi) + self.spring.potential(r)
 
 
-def stance_acceleration(
-    slip: Slip, r: float, phi: float, dr: float, dphi: float
+def polar_acceleration(
+    r: float, phi: float, dr: float, dphi: float, g: float, force_per_mass: float
 ) -> tuple[float, float]:
-    """SLIP stance accelerations, eqs. 14-15::
+    """SLIP stance accelerations, eqs. 14-15, for a leg force already divided by the mass::
 
     r''   = r phi'^2 - g cos phi + F(r)/m
     phi'' = (g sin phi - 2 r' phi') / r
+
+    This is the one formula of the SLIP dynamics in the package.  It is a pure scalar function
+    (floats in, floats out, ``math`` only) so that the SLIP toolkit can compile this same
+    function with numba (``numba.njit(polar_acceleration)`` in :mod:`slipgait.slip.running`)
+    instead of keeping a second copy; :func:`stance_acceleration` is its Python entry point.
+    The compiled path gets ``force_per_mass`` from :func:`linear_spring_force`, compiled too.
     """
-    g = slip.gravity
-    ddr = r * dphi * dphi - g * math.cos(phi) + slip.spring.force(r) / slip.mass
+    ddr = r * dphi * dphi - g * math.cos(phi) + force_per_mass
     ddphi = (g * math.sin(phi) - 2.0 * dr * dphi) / r
     return ddr, ddphi
+
+
+def stance_acceleration(
+    slip: Slip, r: float, phi: float, dr: float, dphi: float
+) -> tuple[float, float]:
+    """SLIP stance accelerations, eqs. 14-15, for any spring law::
+
+    r''   = r phi'^2 - g cos phi + F(r)/m
+    phi'' = (g sin phi - 2 r' phi') / r
+
+    (:func:`polar_acceleration` with ``F(r) = slip.spring.force(r)``.)
+    """
+    return polar_acceleration(r, phi, dr, dphi, slip.gravity, slip.spring.force(r) / slip.mass)
 
 
 def polar_to_cartesian(state: np.ndarray) -> np.ndarray:
