@@ -146,7 +146,7 @@ def test_solver_failure_reports_best():
     """Only the torso rate free: 1 unknown cannot meet 3 independent conditions."""
     base = default_config().problem
     with pytest.raises(GaitSolveFailure) as info:
-        find_periodic_gait(base, free=("dtheta3",), max_iterations=3, seed_scales=(1.0,))
+        find_periodic_gait(base, free=("dtheta3",), max_iterations=3, seeding=False)
     assert info.value.kind == "no_periodic_gait"
     assert info.value.residual > 1e-10 or math.isinf(info.value.residual)
     assert "best eq. 11 residual" in str(info.value)
@@ -179,5 +179,5 @@ def test_table2_is_a_valid_starting_guess():
     base = replace(default_config().problem, touchdown=TouchdownState.table2())
     g = find_periodic_gait(base)
     assert g.residual <= 1e-10  # the issue's bound
-    assert g.seed_scale < 1.0  # the printed rates themselves cannot start a Newton iteration
+    assert g.seed != "guess"  # the printed rates themselves cannot start a Newton iteration
     assert g.touchdown.theta[:2] == TouchdownState.table2().theta[:2]

@@ -285,7 +285,7 @@ def run_sweep(
                 tol=spec.tolerance,
                 constraint=constraint,
                 executor=executor,
-                seed_scales=(1.0,),
+                seeding=False,
             )
             x = np.concatenate((gait.touchdown.theta, gait.touchdown.dtheta, [gait.flight_time]))
             row.update(dict(zip(GAIT_VARIABLES, x.tolist(), strict=True)))

@@ -194,7 +194,7 @@ def optimize_gait(
         flight_time=tf,
         free=tuple(free),
         executor=executor,
-        seed_scales=(1.0,),
+        seeding=False,
     )
     best_metrics = gait_metrics(best, executor)
     key = "positive_work_J" if objective == "work" else None

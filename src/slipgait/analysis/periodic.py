@@ -37,7 +37,7 @@ from dataclasses import dataclass, field, replace
 from functools import partial
 
 import numpy as np
-from scipy.optimize import OptimizeResult, least_squares
+from scipy.optimize import OptimizeResult, brentq, least_squares
 
 from slipgait.errors import ConfigError, SimulationFailure
 from slipgait.simulation.hop import (
@@ -47,6 +47,8 @@ from slipgait.simulation.hop import (
     simulate_hop,
     simulate_stance,
 )
+from slipgait.slip.model import Slip
+from slipgait.slip.running import integrate_stance
 
 __all__ = [
     "GAIT_VARIABLES",
@@ -116,8 +118,13 @@ def plan_end_residual(base: HopProblem, td: TouchdownState, flight_time: float):
 
     Returns ``(residual, info)``: the 5-vector (theta3 - theta3(0), dtheta3 - dtheta3(0),
     y_f, y_f', x_f') at tau = T_f (rad, rad/s, m, m/s, m/s), and a dict with the states.
-    Raises SimulationFailure when the hop fails on the way.
+    Raises SimulationFailure when the hop fails on the way.  With ``engine = "fast"`` one
+    compiled call (:func:`slipgait.fast.hop.plan_end_residual_fast`; ``info`` built on access).
     """
+    if base.options.engine == "fast":
+        from slipgait.fast.hop import plan_end_residual_fast
+
+        return plan_end_residual_fast(base, td, flight_time)
     problem = _problem_at(base, td, None, flight_time)
     n = problem.chain.n
     stance, slip = simulate_stance(problem)
@@ -148,8 +155,8 @@ class PeriodicGait:
     wall_time_s : float
     raw : OptimizeResult
         The raw ``scipy.optimize.least_squares`` output.
-    seed_scale : float
-        The rate scaling of the guess that the solver started from (1: the guess itself).
+    seed : str
+        Which seed the solver converged from ("guess", or one derived from it).
     """
 
     problem: HopProblem
@@ -160,7 +167,7 @@ class PeriodicGait:
     map_evaluations: int
     wall_time_s: float
     raw: OptimizeResult = field(repr=False)
-    seed_scale: float = 1.0
+    seed: str = "guess"
 
     @property
     def touchdown(self) -> TouchdownState:
@@ -329,8 +336,69 @@ def _ballistic_guess(base: HopProblem, td: TouchdownState) -> float:
     return plan.duration
 
 
-DEFAULT_SEED_SCALES = (1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3, 0.2)
-"""Rate scalings tried, in order, when the guess itself does not hop (see find_periodic_gait)."""
+SEED_SCALES = (0.8, 0.6, 0.4)
+"""Rate scalings tried last when the guess itself does not hop (see find_periodic_gait)."""
+
+
+def _slip_asymmetry(chain, stiffness_per_mass: float, q, dq) -> float:
+    """phi_takeoff + phi_touchdown of the SLIP started from the biped's CoM state (rad); NaN
+    when the spring does not compress or the stance does not end in a takeoff."""
+    rho, psi, drho, dpsi = chain.polar(q, dq)
+    if not drho < 0:
+        return math.nan
+    slip = Slip.linear(chain.total_mass, rho, stiffness_per_mass, chain.gravity)
+    res = integrate_stance(slip, np.array([rho, psi, drho, dpsi]))
+    return float(res.final[1] + psi) if res.status == "takeoff" else math.nan
+
+
+def symmetric_slip_seeds(base: HopProblem, guess: TouchdownState, limit: int = 4):
+    """Seeds with the guess's angles and torso rate whose SLIP stance is symmetric.
+
+    A periodic gait's stance is a symmetric SLIP stance (phi_takeoff = -phi_touchdown): the CoM
+    velocity must come back to its touchdown value after a ballistic flight.  For the guess's
+    angles and torso rate this is one condition on the shank and thigh rates, a curve in their
+    plane; it is traced on a 1 rad/s grid (the compiled SLIP stance, about 0.1 ms each) with
+    brentq on each sign change.  Points are yielded nearest the guess's rates first, and only
+    those whose biped stance and flight plan complete, at most ``limit``.
+    """
+    chain, kpm = base.chain, base.stiffness_per_mass
+    q, d3 = guess.q, guess.dtheta[2]
+
+    def asym(d1, d2):
+        return _slip_asymmetry(chain, kpm, q, np.array([d1, d2, d3]))
+
+    grid2 = np.arange(-30.0, 30.5, 1.0)
+    points = []
+    for d1 in np.arange(-20.0, 20.5, 1.0):
+        vals = np.array([asym(d1, d2) for d2 in grid2])
+        for k in range(grid2.size - 1):
+            a, b = vals[k], vals[k + 1]
+            if np.isfinite(a) and np.isfinite(b) and a * b < 0:
+                d2 = brentq(lambda x, d1=d1: asym(d1, x), grid2[k], grid2[k + 1], xtol=1e-10)
+                points.append((d1, d2))
+    ref = np.array(guess.dtheta[:2])
+    points.sort(key=lambda p: float(np.hypot(*(np.array(p) - ref))))
+    found = 0
+    for d1, d2 in points:
+        seed = TouchdownState(guess.theta, (float(d1), float(d2), d3))
+        try:
+            _ballistic_guess(base, seed)
+        except SimulationFailure:
+            continue
+        yield seed
+        found += 1
+        if found >= limit:
+            return
+
+
+def _seeds(base: HopProblem, guess: TouchdownState, seeding: bool):
+    yield "guess", guess
+    if not seeding:
+        return
+    for k, seed in enumerate(symmetric_slip_seeds(base, guess)):
+        yield f"symmetric-SLIP seed {k} (rates {seed.dtheta[0]:.3g}, {seed.dtheta[1]:.3g})", seed
+    for scale in SEED_SCALES:
+        yield f"rates x{scale}", TouchdownState(guess.theta, tuple(scale * v for v in guess.dtheta))
 
 
 def find_periodic_gait(
@@ -340,7 +408,7 @@ def find_periodic_gait(
     free: tuple[str, ...] = DEFAULT_FREE,
     tol: float = 1e-10,
     max_iterations: int = 40,
-    seed_scales: tuple[float, ...] = DEFAULT_SEED_SCALES,
+    seeding: bool = True,
     constraint: tuple[str, float] | None = None,
     executor: Executor | None = None,
 ) -> PeriodicGait:
@@ -359,11 +427,13 @@ def find_periodic_gait(
         Required unweighted 2-norm of eq. 11.
     max_iterations : int
         Per seed.
-    seed_scales : tuple of float
-        A guess whose stance does not complete (Table 2 as printed: its zero dynamics diverges)
-        cannot start a Newton iteration.  The solver then tries the guess with its rates scaled
-        by each of these factors in turn (same angles, slower touchdown) and solves from the
-        first seed that converges; ``PeriodicGait.seed_scale`` says which.
+    seeding : bool
+        When the guess itself does not lead to a gait (Table 2 as printed: its stance's zero
+        dynamics diverges, so it cannot even start an iteration), try seeds derived from it, in
+        turn: the guess's angles and torso rate with shank/thigh rates that make its SLIP stance
+        symmetric (:func:`symmetric_slip_seeds`, nearest the guess's rates first), then the
+        guess with its rates scaled by :data:`SEED_SCALES`.  ``PeriodicGait.seed`` says which
+        seed converged.
     constraint : (name, value), optional
         One more equation: the gait quantity ``name`` (:data:`GAIT_CONSTRAINTS`) equals
         ``value``; used to follow a family of gaits along that quantity.
@@ -386,9 +456,8 @@ def find_periodic_gait(
     counter = {"n": 0}
     best: tuple[float, np.ndarray, str] = (math.inf, _full(guess, math.nan), "no seed hopped")
 
-    for scale in seed_scales:
-        seed = TouchdownState(guess.theta, tuple(scale * v for v in guess.dtheta))
-        tf0 = flight_time
+    for label, seed in _seeds(base, guess, seeding):
+        tf0 = flight_time if label == "guess" else None
         if tf0 is None:
             counter["n"] += 1
             try:
@@ -398,14 +467,16 @@ def find_periodic_gait(
                     best = (
                         math.inf,
                         _full(seed, math.nan),
-                        f"seed x{scale}: {exc.kind} in {exc.phase} at t = {exc.time:.4g} s",
+                        f"{label}: {exc.kind} in {exc.phase} at t = {exc.time:.4g} s",
                     )
                 continue
         x_full0 = _full(seed, tf0)
         fun = _Reduced(base, x_full0, idx, constraint)
         size = 5 if constraint is None else 6
+        # a derived seed that has not converged in 15 iterations is abandoned for the next one
+        iterations = max_iterations if label == "guess" else min(max_iterations, 15)
         raw = solve_equations(
-            fun, x_full0[idx], max_iterations=max_iterations, executor=executor, size=size
+            fun, x_full0[idx], max_iterations=iterations, executor=executor, size=size
         )
         counter["n"] += raw.nfev + (raw.njev or 0) * idx.size
         x_best = fun.full(raw.x)
@@ -415,22 +486,18 @@ def find_periodic_gait(
             res, info = plan_end_residual(base, td, tf)
         except SimulationFailure as exc:
             if best[0] == math.inf:
-                best = (
-                    math.inf,
-                    x_best,
-                    f"seed x{scale}: stopped on a state that fails ({exc.kind})",
-                )
+                best = (math.inf, x_best, f"{label}: stopped on a state that fails ({exc.kind})")
             continue
         norm = float(np.linalg.norm(res))
         if constraint is not None:  # the family's parameter must hold as well
             norm = max(norm, abs(gait_quantity(constraint[0], info) - constraint[1]))
         if norm < best[0]:
-            best = (norm, x_best, f"seed x{scale}: {raw.message}")
+            best = (norm, x_best, f"{label}: {raw.message}")
         if norm <= tol:
             counter["n"] += 1
             early = _early_touchdown(base, td, tf)
             if early is not None:  # periodic on paper, but the foot hits the ground mid-flight
-                best = (norm, x_best, f"seed x{scale}: {early}")
+                best = (norm, x_best, f"{label}: {early}")
                 continue
             return PeriodicGait(
                 problem=replace(base, touchdown=td, target=None, flight_time=tf),
@@ -441,7 +508,7 @@ def find_periodic_gait(
                 map_evaluations=counter["n"],
                 wall_time_s=time.perf_counter() - t_start,
                 raw=raw,
-                seed_scale=scale,
+                seed=label,
             )
     raise GaitSolveFailure(
         f"no periodic gait to {tol:g}: best eq. 11 residual {best[0]:.3e} ({best[2]}) after "

@@ -90,7 +90,7 @@ def _gait_record(gait, mult, hop0) -> dict:
             "iterations": gait.iterations,
             "map_evaluations": gait.map_evaluations,
             "wall_time_s": gait.wall_time_s,
-            "seed_scale": gait.seed_scale,
+            "seed": gait.seed,
             "message": str(gait.raw.message),
         },
     }
