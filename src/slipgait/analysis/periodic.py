@@ -121,7 +121,7 @@ def plan_end_residual(base: HopProblem, td: TouchdownState, flight_time: float):
     Raises SimulationFailure when the hop fails on the way.  With ``engine = "fast"`` one
     compiled call (:func:`slipgait.fast.hop.plan_end_residual_fast`; ``info`` built on access).
     """
-    if base.options.engine == "fast":
+    if getattr(base.options, "engine", "reference") == "fast":
         from slipgait.fast.hop import plan_end_residual_fast
 
         return plan_end_residual_fast(base, td, flight_time)
