@@ -25,9 +25,27 @@ EPILOG = """exit status: 0 success; 2 bad input (one line naming the field and t
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from slipgait.cli import compare_cmd, config_cmd, gait_cmd, hop_cmd, slip_cmd
+    from slipgait.cli import (
+        bench_cmd,
+        compare_cmd,
+        config_cmd,
+        export_cmd,
+        gait_cmd,
+        hop_cmd,
+        slip_cmd,
+        validate_cmd,
+    )
 
-    commands = [hop_cmd, gait_cmd, config_cmd, slip_cmd, compare_cmd]
+    commands = [
+        hop_cmd,
+        gait_cmd,
+        config_cmd,
+        slip_cmd,
+        compare_cmd,
+        bench_cmd,
+        export_cmd,
+        validate_cmd,
+    ]
 
     parser = argparse.ArgumentParser(
         prog="slipgait",

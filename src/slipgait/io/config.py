@@ -152,6 +152,7 @@ _UNITS = {
     "singular_tolerance": "1, stop when sigma_min/sigma_max of the decoupling matrix is below",
     "max_joint_rate": "rad/s, stop when a joint rate exceeds this (diverging zero dynamics)",
     "contact_tolerance": "m, a foot whose lowest point comes this close to the ground lands there",
+    "engine": '"fast" (compiled) or "reference" (numpy kernels, scipy solve_ivp)',
     "sample_rate_hz": "Hz, trajectory.csv rows per second (>= 2000), plus every event",
     "figures": "write the PNG figures",
     "animation": "write figures/hop.gif",
@@ -177,6 +178,7 @@ _SIMULATION_KEYS = (
     "singular_tolerance",
     "max_joint_rate",
     "contact_tolerance",
+    "engine",
 )
 
 
@@ -381,7 +383,13 @@ def config_from_dict(data: dict) -> Config:
     opts = {
         k: _number(f"simulation.{k}", sim.get(k, getattr(bp.options, k)))
         for k in _SCHEMA["simulation"]
+        if k != "engine"
     }
+    opts["engine"] = sim.get("engine", bp.options.engine)
+    if opts["engine"] not in ("fast", "reference"):
+        raise ConfigError(
+            "simulation.engine", f'expected "fast" or "reference", got {opts["engine"]!r}'
+        )
     options = SimulationOptions(**opts)
 
     out = _table(data, "output")

@@ -111,6 +111,10 @@ class SimulationOptions:
         there (a tangential touchdown, the no-impact landing of eq. 11).  The method's foot
         arrives at rest at the bottom of a smooth minimum of its height, so without such a
         tolerance an arbitrarily small perturbation decides between landing and flying on.
+    engine : str
+        ``"fast"``: the compiled path (:mod:`slipgait.fast`: numba kernels and a compiled DOP853
+        taking the same steps as scipy's); ``"reference"``: numpy kernels with scipy's
+        ``solve_ivp``.  The two agree to 1e-8 on every trajectory column (tests/test_fast.py).
     """
 
     rtol: float = 1e-11
@@ -122,8 +126,13 @@ class SimulationOptions:
     max_joint_rate: float = 300.0
     contact_tolerance: float = 1e-4
     method: str = "DOP853"
+    engine: str = "fast"
 
     def __post_init__(self) -> None:
+        if self.engine not in ("reference", "fast"):
+            raise ConfigError(
+                "simulation.engine", f'expected "fast" or "reference", got {self.engine!r}'
+            )
         for key in (
             "rtol",
             "atol",
@@ -323,6 +332,10 @@ def simulate_stance(problem: HopProblem, t0: float = 0.0, foot_x: float = 0.0):
 
     Returns ``(PhaseResult, Slip)``; raises SimulationFailure.
     """
+    if problem.options.engine == "fast":
+        from slipgait.fast.hop import simulate_stance_fast
+
+        return simulate_stance_fast(problem, t0, foot_x)
     ch, opt = problem.chain, problem.options
     n = ch.n
     q0, dq0 = problem.touchdown.q, problem.touchdown.dq
@@ -399,6 +412,10 @@ def simulate_flight(
     touchdown guard: the state there is what eq. 11 tests, and it depends smoothly on the
     touchdown state (the periodic-gait solver uses it).
     """
+    if problem.options.engine == "fast":
+        from slipgait.fast.hop import simulate_flight_fast
+
+        return simulate_flight_fast(problem, q, dq, t0, foot_x, until)
     ch, opt = problem.chain, problem.options
     n = ch.n
     target = problem.flight_target

@@ -1,0 +1,481 @@
+r"""Compiled kernels of the fast path: chain dynamics, synchronization controller, flight solve.
+
+Two sets of kernels, checked against each other and against the reference in
+``tests/test_fast.py``:
+
+* **The reference functions themselves, compiled.**  :func:`compile_same` hands numba the code
+  object of a module-level kernel of :mod:`slipgait.models.chain` or :mod:`slipgait.geometry`
+  (``mass_matrix``, ``bias``, ``com``, ``com_jacobian``, ``com_drift``, ``flight_mass_matrix``,
+  ``flight_bias``, ``polar_outputs``, ``polar_maps``), with the kernels it calls bound to their
+  compiled versions: one formula, no copy.  The SLIP's stance acceleration is
+  :func:`slipgait.slip.model.polar_acceleration` compiled as it is (as the SLIP toolkit does),
+  with :func:`slipgait.slip.model.linear_spring_force` for the spring.
+* **Scalar kernels of the hot path** (:func:`stance_control`, :func:`flight_solve`, the
+  right-hand sides and the guards).  The numpy-style reference kernels compile, but each call
+  allocates its small temporaries (``np.cos`` of a 3 x 3 outer difference, ``np.vstack``, LAPACK
+  for a 3 x 3 and a 2 x 2 solve): measured on the machine of the README, one closed-loop stance
+  right-hand side built from them takes 3.6 us, the scalar kernel 0.15 us (0.14 us once its
+  divisions became multiplications by reciprocals), and the right-hand side is evaluated some
+  2800 times per hop (``benchmarks/bench_speed.py --kernels``).  So the hot path spells the same
+  equations out for the three-link chain (the synchronization controller needs exactly three
+  links): ``cos(q_i - q_j) = c_i c_j + s_i s_j`` and ``sin(q_i - q_j) = s_i c_j - c_i s_j`` from
+  one sine and cosine per angle, ``D^-1`` by an LDL^T factorisation (D is symmetric positive
+  definite), the flight system of eqs. 8-10 by eliminating the two torques (the sum of the three
+  angle rows) and the foot accelerations (the foot rows).  They agree with the reference kernels
+  to round-off (tests: within 1e-12 relative; 5e-14 observed).
+
+Parameter vector ``p`` (float64, :data:`P_SIZE` entries; :func:`pack_parameters`)::
+
+    p[P_CMAT:P_CMAT+9]   c_ij of the chain, row-major (kg m^2)
+    p[P_W:P_W+3]         w_i, first mass moments (kg m)
+    p[P_MTOT]            total mass (kg)           p[P_G]      gravity (m/s^2)
+    p[P_KP], p[P_KD]     gains of eq. 24 (1/s^2, 1/s)
+    p[P_STIFF]           SLIP stiffness k = (k/m) M (N/m)      p[P_R0]   rest length (m)
+    p[P_LEN:P_LEN+3]     link lengths (m)
+    p[P_MAX_RATE]        max_joint_rate (rad/s)    p[P_SING_TOL]   singular_tolerance (1)
+    p[P_PLAN:P_PLAN+8]   flight cubics, row-major (2, 4): a0..a3 of shank, thigh
+
+State layouts: stance ``y = (q1, q2, q3, q1', q2', q3', r, phi, r', phi')``; flight
+``y = (q3, q3', x_f, y_f, x_f', y_f')`` with time measured from takeoff (as in
+:mod:`slipgait.simulation.hop`).
+"""
+
+from __future__ import annotations
+
+import math
+import types
+
+import numba
+import numpy as np
+
+from slipgait import geometry
+from slipgait.models import chain as _chain
+from slipgait.slip.model import linear_spring_force, polar_acceleration
+
+__all__ = [
+    "compile_same",
+    "P_SIZE",
+    "pack_parameters",
+    "stance_control",
+    "stance_conditioning",
+    "flight_solve",
+    "touchdown_polar",
+    "rhs",
+    "guards",
+    "guard_value",
+    "n_guards",
+    "guard_direction",
+    "STANCE",
+    "FLIGHT",
+    "GUARDS_STANCE",
+    "GUARDS_TOUCHDOWN",
+    "GUARDS_PLAN_END",
+    "FOOT_MIN_OFFSET",
+]
+
+_jit_like_reference = numba.njit(cache=True, nogil=True)
+"""How the SLIP toolkit compiles the shared SLIP functions (numba's cache is per function, so
+the same options keep one cache entry valid for both users)."""
+_jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+"""The hot path: IEEE division (inf/NaN, as numpy) instead of Python's ZeroDivisionError."""
+
+
+def compile_same(fn, **resolved):
+    """Compile the function ``fn`` itself with numba (``njit(cache=True, nogil=True)``).
+
+    A copy of the function object shares ``fn``'s code; only the global names in ``resolved``
+    (other kernels that ``fn`` calls) are bound to their compiled versions, so numba compiles
+    exactly the reference formula.  The cache lives beside ``fn``'s source file and is
+    invalidated when that file changes.
+    """
+    glb = dict(fn.__globals__)
+    glb.update(resolved)
+    clone = types.FunctionType(fn.__code__, glb, fn.__name__, fn.__defaults__, fn.__closure__)
+    clone.__qualname__ = fn.__qualname__
+    clone.__module__ = fn.__module__
+    clone.__doc__ = fn.__doc__
+    return _jit_like_reference(clone)
+
+
+# ----------------------------------------------------------- the reference kernels, compiled
+polar_outputs = compile_same(geometry.polar_outputs)
+polar_maps = compile_same(geometry.polar_maps, polar_outputs=polar_outputs)
+mass_matrix = compile_same(_chain.mass_matrix)
+bias = compile_same(_chain.bias)
+com = compile_same(_chain.com)
+com_jacobian = compile_same(_chain.com_jacobian)
+com_drift = compile_same(_chain.com_drift)
+flight_mass_matrix = compile_same(
+    _chain.flight_mass_matrix, mass_matrix=mass_matrix, com_jacobian=com_jacobian
+)
+flight_bias = compile_same(_chain.flight_bias, bias=bias, com_drift=com_drift)
+slip_acceleration = _jit_like_reference(polar_acceleration)
+spring_force = _jit_like_reference(linear_spring_force)
+
+# ----------------------------------------------------------------------- parameter vector
+P_CMAT = 0
+P_W = 9
+P_MTOT = 12
+P_G = 13
+P_KP = 14
+P_KD = 15
+P_STIFF = 16
+P_R0 = 17
+P_LEN = 18
+P_MAX_RATE = 21
+P_SING_TOL = 22
+P_PLAN = 23
+P_SIZE = 31
+
+STANCE = 0
+FLIGHT = 1
+GUARDS_STANCE = 0
+"""takeoff (r - r0, +1), singular decoupling (rcond - tol, -1), joint rate (max - |q'|, -1),
+body height (lowest joint, -1): the events of ``simulate_stance``."""
+GUARDS_TOUCHDOWN = 1
+"""touchdown (y_f, -1), foot minimum (y_f' + offset, +1), joint rate (-1), body height (-1)."""
+GUARDS_PLAN_END = 2
+"""joint rate (-1), body height (-1): the flight to the end of the plan."""
+
+FOOT_MIN_OFFSET = 1e-12
+"""m/s, as ``slipgait.simulation.hop._FOOT_MIN_OFFSET`` (checked by the tests)."""
+
+
+def pack_parameters(problem, rest_length: float = 0.0, plan_coeffs=None) -> np.ndarray:
+    """Parameter vector of ``problem`` (a HopProblem) for the kernels (layout above)."""
+    ch, opt = problem.chain, problem.options
+    p = np.zeros(P_SIZE)
+    p[P_CMAT : P_CMAT + 9] = ch.cmat.ravel()
+    p[P_W : P_W + 3] = ch.w
+    p[P_MTOT] = ch.total_mass
+    p[P_G] = ch.gravity
+    p[P_KP] = problem.gains.kp
+    p[P_KD] = problem.gains.kd
+    # as Slip.linear: k = (k/m) * M, and the controller divides the force by M again
+    p[P_STIFF] = problem.stiffness_per_mass * ch.total_mass
+    p[P_R0] = rest_length
+    p[P_LEN : P_LEN + 3] = ch.length
+    p[P_MAX_RATE] = opt.max_joint_rate
+    p[P_SING_TOL] = opt.singular_tolerance
+    if plan_coeffs is not None:
+        p[P_PLAN : P_PLAN + 8] = np.asarray(plan_coeffs, dtype=float).ravel()
+    return p
+
+
+# ------------------------------------------------------------------------ scalar kernels
+@_jit
+def _ldl3(d00, d01, d02, d11, d12, d22):
+    """LDL^T of the symmetric 3 x 3 matrix: (l10, l20, l21, 1/e0, 1/e1, 1/e2)."""
+    e0 = d00
+    l10 = d01 / e0
+    l20 = d02 / e0
+    e1 = d11 - l10 * d01
+    l21 = (d12 - l20 * d01) / e1
+    e2 = d22 - l20 * d02 - l21 * l21 * e1
+    return l10, l20, l21, 1.0 / e0, 1.0 / e1, 1.0 / e2
+
+
+@_jit
+def _ldl3_solve(f, b0, b1, b2):
+    l10, l20, l21, ie0, ie1, ie2 = f
+    z0 = b0
+    z1 = b1 - l10 * z0
+    z2 = b2 - l20 * z0 - l21 * z1
+    x2 = z2 * ie2
+    x1 = z1 * ie1 - l21 * x2
+    x0 = z0 * ie0 - l10 * x1 - l20 * x2
+    return x0, x1, x2
+
+
+@_jit
+def _solve2(a00, a01, a10, a11, b0, b1):
+    """2 x 2 solve with partial pivoting (as LAPACK's getrf/getrs)."""
+    if abs(a00) >= abs(a10):
+        m = a10 / a00
+        u1 = (b1 - m * b0) / (a11 - m * a01)
+        u0 = (b0 - a01 * u1) / a00
+    else:
+        m = a00 / a10
+        u1 = (b0 - m * b1) / (a01 - m * a11)
+        u0 = (b1 - a11 * u1) / a10
+    return u0, u1
+
+
+@_jit
+def _chain_terms(p, q0, q1, q2, dq0, dq1, dq2):
+    """Trigonometry, D(q), the bias H q' + G, the CoM and its Jacobian for three links.
+
+    Returns (sin q, cos q, D entries, bias, c, J_c rows, J_c' q') as flat tuples.
+    """
+    s0, c0 = math.sin(q0), math.cos(q0)
+    s1, c1 = math.sin(q1), math.cos(q1)
+    s2, c2 = math.sin(q2), math.cos(q2)
+    cos01 = c0 * c1 + s0 * s1
+    sin01 = s0 * c1 - c0 * s1
+    cos02 = c0 * c2 + s0 * s2
+    sin02 = s0 * c2 - c0 * s2
+    cos12 = c1 * c2 + s1 * s2
+    sin12 = s1 * c2 - c1 * s2
+    k00, k01, k02 = p[P_CMAT], p[P_CMAT + 1], p[P_CMAT + 2]
+    k11, k12, k22 = p[P_CMAT + 4], p[P_CMAT + 5], p[P_CMAT + 8]
+    w0, w1, w2 = p[P_W], p[P_W + 1], p[P_W + 2]
+    mtot, g = p[P_MTOT], p[P_G]
+    im = 1.0 / mtot
+    # D_ij = c_ij cos(q_i - q_j)  (eq. 5)
+    d01 = k01 * cos01
+    d02 = k02 * cos02
+    d12 = k12 * cos12
+    # H q' + G: sum_j c_ij sin(q_i - q_j) q_j'^2 - g w_i sin q_i  (eq. 5)
+    e0, e1, e2 = dq0 * dq0, dq1 * dq1, dq2 * dq2
+    n0 = k01 * sin01 * e1 + k02 * sin02 * e2 - g * w0 * s0
+    n1 = -k01 * sin01 * e0 + k12 * sin12 * e2 - g * w1 * s1
+    n2 = -k02 * sin02 * e0 - k12 * sin12 * e1 - g * w2 * s2
+    # CoM (eqs. 16-17), its Jacobian and J_c' q'
+    cx = (w0 * s0 + w1 * s1 + w2 * s2) * im
+    cy = (w0 * c0 + w1 * c1 + w2 * c2) * im
+    jx0, jx1, jx2 = w0 * c0 * im, w1 * c1 * im, w2 * c2 * im
+    jy0, jy1, jy2 = -w0 * s0 * im, -w1 * s1 * im, -w2 * s2 * im
+    ax = -(w0 * s0 * e0 + w1 * s1 * e1 + w2 * s2 * e2) * im
+    ay = -(w0 * c0 * e0 + w1 * c1 * e1 + w2 * c2 * e2) * im
+    return (
+        (s0, s1, s2, c0, c1, c2),
+        (k00, d01, d02, k11, d12, k22),
+        (n0, n1, n2),
+        (cx, cy),
+        (jx0, jx1, jx2, jy0, jy1, jy2),
+        (ax, ay),
+    )
+
+
+@_jit
+def stance_control(p, q0, q1, q2, dq0, dq1, dq2, r, phi, dr, dphi):
+    """Synchronization controller (eqs. 20-32) at one instant, scalar form.
+
+    Same equations as :meth:`SynchronizationController.control
+    <slipgait.control.sync.SynchronizationController.control>`: with ``lambda = (rho, psi)``,
+    ``A = (d lambda/dq) D^-1 Mt``, ``f = (d lambda/dq) D^-1 (-N) + Lam J_c' q' + kappa`` and
+    ``u = A^-1 ([r'', phi''] - Kd e' - Kp e - f)``.  Returns ``(ddq (3), u (2), A (2 x 2),
+    (r'', phi''), (rho, psi, rho', psi'))`` as tuples.
+    """
+    _, dmat, nvec, c, jc, drift = _chain_terms(p, q0, q1, q2, dq0, dq1, dq2)
+    cx, cy = c
+    jx0, jx1, jx2, jy0, jy1, jy2 = jc
+    dcx = jx0 * dq0 + jx1 * dq1 + jx2 * dq2
+    dcy = jy0 * dq0 + jy1 * dq1 + jy2 * dq2
+    # polar outputs and their second-order map (geometry.polar_maps, eqs. 18-19)
+    rho2 = cx * cx + cy * cy
+    rho = math.sqrt(rho2)
+    ir = 1.0 / rho
+    ir2 = 1.0 / rho2
+    psi = math.atan2(cx, cy)
+    drho = (cx * dcx + cy * dcy) * ir
+    dpsi = (cy * dcx - cx * dcy) * ir2
+    l00, l01 = cx * ir, cy * ir
+    l10, l11 = cy * ir2, -cx * ir2
+    kap0 = (dcx * dcx + dcy * dcy - drho * drho) * ir
+    kap1 = -2.0 * drho * dpsi * ir
+    # D^-1 [Mt, N], Mt = [[-1, 0], [1, -1], [0, 1]]
+    fac = _ldl3(dmat[0], dmat[1], dmat[2], dmat[3], dmat[4], dmat[5])
+    x00, x01, x02 = _ldl3_solve(fac, -1.0, 1.0, 0.0)
+    x10, x11, x12 = _ldl3_solve(fac, 0.0, -1.0, 1.0)
+    y0, y1, y2 = _ldl3_solve(fac, nvec[0], nvec[1], nvec[2])
+    # d lambda/dq = Lam J_c
+    a0 = l00 * jx0 + l01 * jy0
+    a1 = l00 * jx1 + l01 * jy1
+    a2 = l00 * jx2 + l01 * jy2
+    b0 = l10 * jx0 + l11 * jy0
+    b1 = l10 * jx1 + l11 * jy1
+    b2 = l10 * jx2 + l11 * jy2
+    m00 = a0 * x00 + a1 * x01 + a2 * x02
+    m01 = a0 * x10 + a1 * x11 + a2 * x12
+    m10 = b0 * x00 + b1 * x01 + b2 * x02
+    m11 = b0 * x10 + b1 * x11 + b2 * x12
+    f0 = -(a0 * y0 + a1 * y1 + a2 * y2) + (l00 * drift[0] + l01 * drift[1]) + kap0
+    f1 = -(b0 * y0 + b1 * y1 + b2 * y2) + (l10 * drift[0] + l11 * drift[1]) + kap1
+    mtot = p[P_MTOT]
+    ddr, ddphi = slip_acceleration(
+        r, phi, dr, dphi, p[P_G], spring_force(r, p[P_STIFF], p[P_R0]) / mtot
+    )
+    kp, kd = p[P_KP], p[P_KD]
+    v0 = ddr - kd * (drho - dr) - kp * (rho - r)
+    v1 = ddphi - kd * (dpsi - dphi) - kp * (psi - phi)
+    u0, u1 = _solve2(m00, m01, m10, m11, v0 - f0, v1 - f1)
+    ddq = (x00 * u0 + x10 * u1 - y0, x01 * u0 + x11 * u1 - y1, x02 * u0 + x12 * u1 - y2)
+    return ddq, (u0, u1), (m00, m01, m10, m11), (ddr, ddphi), (rho, psi, drho, dpsi)
+
+
+@_jit
+def stance_conditioning(p, q0, q1, q2):
+    """sigma_min / sigma_max of A = g(q) Mt (eq. 33), as ``SynchronizationController
+    .conditioning``; the singular values of the 2 x 2 matrix in closed form: with
+    P = |(a00 + a11, a01 - a10)| and Q = |(a00 - a11, a01 + a10)|, sigma_max = (P + Q) / 2 and
+    sigma_min = |det A| / sigma_max."""
+    _, dmat, _, c, jc, _ = _chain_terms(p, q0, q1, q2, 0.0, 0.0, 0.0)
+    cx, cy = c
+    jx0, jx1, jx2, jy0, jy1, jy2 = jc
+    rho = math.hypot(cx, cy)
+    rho2 = rho * rho
+    l00, l01 = cx / rho, cy / rho
+    l10, l11 = cy / rho2, -cx / rho2
+    fac = _ldl3(dmat[0], dmat[1], dmat[2], dmat[3], dmat[4], dmat[5])
+    x00, x01, x02 = _ldl3_solve(fac, -1.0, 1.0, 0.0)
+    x10, x11, x12 = _ldl3_solve(fac, 0.0, -1.0, 1.0)
+    a0 = l00 * jx0 + l01 * jy0
+    a1 = l00 * jx1 + l01 * jy1
+    a2 = l00 * jx2 + l01 * jy2
+    b0 = l10 * jx0 + l11 * jy0
+    b1 = l10 * jx1 + l11 * jy1
+    b2 = l10 * jx2 + l11 * jy2
+    m00 = a0 * x00 + a1 * x01 + a2 * x02
+    m01 = a0 * x10 + a1 * x11 + a2 * x12
+    m10 = b0 * x00 + b1 * x01 + b2 * x02
+    m11 = b0 * x10 + b1 * x11 + b2 * x12
+    smax = 0.5 * (math.hypot(m00 + m11, m01 - m10) + math.hypot(m00 - m11, m01 + m10))
+    if smax == 0.0:
+        return 0.0
+    return abs(m00 * m11 - m01 * m10) / (smax * smax)
+
+
+@_jit
+def touchdown_polar(p, q0, q1, q2, dq0, dq1, dq2):
+    """(rho, psi, rho', psi') of the CoM about the foot (eqs. 16-19): the SLIP's initial state."""
+    _, _, _, c, jc, _ = _chain_terms(p, q0, q1, q2, dq0, dq1, dq2)
+    cx, cy = c
+    dcx = jc[0] * dq0 + jc[1] * dq1 + jc[2] * dq2
+    dcy = jc[3] * dq0 + jc[4] * dq1 + jc[5] * dq2
+    rho = math.hypot(cx, cy)
+    psi = math.atan2(cx, cy)
+    drho = (cx * dcx + cy * dcy) / rho
+    dpsi = (cy * dcx - cx * dcy) / (rho * rho)
+    return rho, psi, drho, dpsi
+
+
+@_jit
+def plan_profile(p, tau):
+    """(q, q', q'') of the two prescribed joints at ``tau`` (CubicProfile.evaluate, eq. 7)."""
+    a = P_PLAN
+    q0 = p[a] + tau * (p[a + 1] + tau * (p[a + 2] + tau * p[a + 3]))
+    dq0 = p[a + 1] + tau * (2.0 * p[a + 2] + 3.0 * tau * p[a + 3])
+    ddq0 = 2.0 * p[a + 2] + 6.0 * tau * p[a + 3]
+    b = P_PLAN + 4
+    q1 = p[b] + tau * (p[b + 1] + tau * (p[b + 2] + tau * p[b + 3]))
+    dq1 = p[b + 1] + tau * (2.0 * p[b + 2] + 3.0 * tau * p[b + 3])
+    ddq1 = 2.0 * p[b + 2] + 6.0 * tau * p[b + 3]
+    return q0, q1, dq0, dq1, ddq0, ddq1
+
+
+@_jit
+def flight_solve(p, tau, q3, dq3):
+    r"""Flight accelerations and torques (eqs. 8-10), as :meth:`FlightDynamics.solve
+    <slipgait.control.flight.FlightDynamics.solve>`; the foot state does not enter.
+
+    The five equations ``[M[:, (q3, x_f, y_f)]  -B] z = -h - M[:, (q1, q2)] q_p''`` are solved
+    by elimination: the sum of the three angle rows is free of the torques (``Mt`` has zero
+    column sums), the two foot rows give ``a_f = (rhs_f - B[:, 2] q3'') / M``; one scalar
+    equation (a Schur complement of the positive definite mass matrix) is left for q3''.
+    Returns ``(q (3), q' (3), q'' (3), a_f (2), u (2))`` as tuples.
+    """
+    qp0, qp1, dqp0, dqp1, ddqp0, ddqp1 = plan_profile(p, tau)
+    _, dmat, nvec, _, jc, drift = _chain_terms(p, qp0, qp1, q3, dqp0, dqp1, dq3)
+    d00, d01, d02, d11, d12, d22 = dmat
+    mtot = p[P_MTOT]
+    # B = M J_c (rows x, y) and the foot bias M (J_c' q' + g e_y)  (eq. 8)
+    bx0, bx1, bx2 = mtot * jc[0], mtot * jc[1], mtot * jc[2]
+    by0, by1, by2 = mtot * jc[3], mtot * jc[4], mtot * jc[5]
+    hx = mtot * drift[0]
+    hy = mtot * drift[1] + mtot * p[P_G]
+    r0 = -nvec[0] - (d00 * ddqp0 + d01 * ddqp1)
+    r1 = -nvec[1] - (d01 * ddqp0 + d11 * ddqp1)
+    r2 = -nvec[2] - (d02 * ddqp0 + d12 * ddqp1)
+    r3 = -hx - (bx0 * ddqp0 + bx1 * ddqp1)
+    r4 = -hy - (by0 * ddqp0 + by1 * ddqp1)
+    sd = d02 + d12 + d22
+    sbx = bx0 + bx1 + bx2
+    sby = by0 + by1 + by2
+    im = 1.0 / mtot
+    ddq3 = (r0 + r1 + r2 - (sbx * r3 + sby * r4) * im) / (sd - (sbx * bx2 + sby * by2) * im)
+    afx = (r3 - bx2 * ddq3) * im
+    afy = (r4 - by2 * ddq3) * im
+    u0 = r0 - d02 * ddq3 - bx0 * afx - by0 * afy
+    u1 = d22 * ddq3 + bx2 * afx + by2 * afy - r2
+    return (qp0, qp1, q3), (dqp0, dqp1, dq3), (ddqp0, ddqp1, ddq3), (afx, afy), (u0, u1)
+
+
+@_jit
+def rhs(kind, t, y, p, out):
+    """Right-hand side of phase ``kind`` (STANCE or FLIGHT) into ``out``."""
+    if kind == STANCE:
+        ddq, _, _, sacc, _ = stance_control(
+            p, y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7], y[8], y[9]
+        )
+        out[0] = y[3]
+        out[1] = y[4]
+        out[2] = y[5]
+        out[3] = ddq[0]
+        out[4] = ddq[1]
+        out[5] = ddq[2]
+        out[6] = y[8]
+        out[7] = y[9]
+        out[8] = sacc[0]
+        out[9] = sacc[1]
+    else:
+        _, _, ddq, af, _ = flight_solve(p, t, y[0], y[1])
+        out[0] = y[1]
+        out[1] = ddq[2]
+        out[2] = y[4]
+        out[3] = y[5]
+        out[4] = af[0]
+        out[5] = af[1]
+
+
+@_jit
+def _lowest_joint(p, q0, q1, q2):
+    h1 = p[P_LEN] * math.cos(q0)
+    h2 = h1 + p[P_LEN + 1] * math.cos(q1)
+    h3 = h2 + p[P_LEN + 2] * math.cos(q2)
+    return min(h1, h2, h3)
+
+
+@_jit
+def n_guards(gset):
+    return 2 if gset == GUARDS_PLAN_END else 4
+
+
+@_jit
+def guard_direction(gset, i):
+    """Direction of guard ``i`` of set ``gset`` (+1 upward, -1 downward crossings)."""
+    if gset == GUARDS_TOUCHDOWN and i == 1:
+        return 1.0
+    if gset == GUARDS_STANCE and i == 0:
+        return 1.0
+    return -1.0
+
+
+@_jit
+def guard_value(gset, i, t, y, p):
+    """Value of guard ``i`` of set ``gset`` at (t, y); zero at its event."""
+    if gset == GUARDS_STANCE:
+        if i == 0:  # takeoff: the spring back at rest length
+            return y[6] - p[P_R0]
+        if i == 1:  # singular decoupling matrix (eq. 33)
+            return stance_conditioning(p, y[0], y[1], y[2]) - p[P_SING_TOL]
+        if i == 2:  # diverging zero dynamics
+            return p[P_MAX_RATE] - max(abs(y[3]), abs(y[4]), abs(y[5]))
+        return _lowest_joint(p, y[0], y[1], y[2])
+    if gset == GUARDS_TOUCHDOWN:
+        if i == 0:  # the foot reaches the ground
+            return y[3]
+        if i == 1:  # a minimum of the foot height
+            return y[5] + FOOT_MIN_OFFSET
+        i -= 2  # rates and body height below, as in the plan-end set
+    qp0, qp1, dqp0, dqp1, _, _ = plan_profile(p, t)
+    if i == 0:
+        return p[P_MAX_RATE] - max(abs(dqp0), abs(dqp1), abs(y[1]))
+    return y[3] + _lowest_joint(p, qp0, qp1, y[0])
+
+
+@_jit
+def guards(gset, t, y, p, out):
+    """All guards of set ``gset`` at (t, y) into ``out``."""
+    for i in range(n_guards(gset)):
+        out[i] = guard_value(gset, i, t, y, p)
