@@ -5,7 +5,8 @@ The paper names its high joint torques as its only weak point.  Periodic gaits f
 
     minimise    J(x)                              x = gait variables (touchdown state, T_f)
     subject to  theta3(T_f) = theta3(0), y_f'(T_f) = 0, x_f'(T_f) = 0      (eq. 11, independent)
-                mu_required(x) <= friction_limit,  F_y >= 0 in stance
+                mu_required(x) <= friction_limit,  F_y >= 0 in stance,
+                y_f(tau) >= 0 inside the flight (the foot does not dip through the ground)
                 max |tau| <= torque_limit          (optional)
 
 with ``J`` the peak |tau| over the hop (smoothed as a p-norm with p = 20 so that its gradient
@@ -62,12 +63,14 @@ def hop_profile(info: dict, samples: int = 120) -> dict:
         rows_rate.append(np.diff(y[n : 2 * n]))
         grf.append(chain.ground_force(y[:n], y[n : 2 * n], out.ddq))
     grf = np.array(grf)
+    foot_y = []
     for tau in np.linspace(0.0, plan.duration, samples):
         y = flight.raw.sol(tau)
         _, dq, _, _, u = flight.model.solve(tau, y)
         rows_t.append(flight.t0 + tau)
         rows_tau.append(u)
         rows_rate.append(np.diff(dq))
+        foot_y.append(y[3])
     t = np.array(rows_t)
     tau = np.array(rows_tau)
     power = tau * np.array(rows_rate)
@@ -82,20 +85,32 @@ def hop_profile(info: dict, samples: int = 120) -> dict:
         "positive_work": float(np.trapezoid(np.maximum(power, 0.0).sum(axis=1), t)),
         "friction": float(np.max(np.abs(grf[loaded, 0] / grf[loaded, 1]))),
         "min_grf_y": float(grf[:, 1].min()),
+        # lowest foot height strictly inside the flight (it is 0 at both ends), m
+        "min_clearance": float(np.min(foot_y[1:-1])),
     }
 
 
 def _evaluate(base: HopProblem, objective: str, x_full: np.ndarray) -> np.ndarray:
-    """(objective, 3 equality residuals, friction, min grf_y, smooth peak |tau|) at x_full."""
+    """(objective, 3 equality residuals, friction, min grf_y, smooth peak |tau|, min foot
+    clearance in flight) at x_full."""
     td, tf = _split(x_full)
     try:
         res, info = plan_end_residual(base, td, tf)
         prof = hop_profile(info)
     except SimulationFailure:
-        return np.array([1e3, 1.0, 1.0, 1.0, 1e3, -1e3, 1e3])
+        return np.array([1e3, 1.0, 1.0, 1.0, 1e3, -1e3, 1e3, -1.0])
     obj = prof["smooth_peak_tau"] if objective == "peak-torque" else prof["positive_work"]
     return np.array(
-        [obj, res[0], res[3], res[4], prof["friction"], prof["min_grf_y"], prof["smooth_peak_tau"]]
+        [
+            obj,
+            res[0],
+            res[3],
+            res[4],
+            prof["friction"],
+            prof["min_grf_y"],
+            prof["smooth_peak_tau"],
+            prof["min_clearance"],
+        ]
     )
 
 
@@ -166,8 +181,10 @@ def optimize_gait(
         {"type": "eq", "fun": lambda z: cache.at(z)[0][1:4], "jac": lambda z: cache.at(z)[1][1:4]},
         {
             "type": "ineq",
-            "fun": lambda z: np.array([friction_limit - cache.at(z)[0][4], cache.at(z)[0][5]]),
-            "jac": lambda z: np.vstack((-cache.at(z)[1][4], cache.at(z)[1][5])),
+            "fun": lambda z: np.array(
+                [friction_limit - cache.at(z)[0][4], cache.at(z)[0][5], cache.at(z)[0][7]]
+            ),
+            "jac": lambda z: np.vstack((-cache.at(z)[1][4], cache.at(z)[1][5], cache.at(z)[1][7])),
         },
     ]
     if torque_limit is not None:
@@ -188,15 +205,20 @@ def optimize_gait(
     )
     x_opt = cache.full(raw.x)
     td, tf = _split(x_opt)
-    best = find_periodic_gait(
-        replace(base, touchdown=td),
-        guess=td,
-        flight_time=tf,
-        free=tuple(free),
-        executor=executor,
-        seeding=False,
-    )
-    best_metrics = gait_metrics(best, executor)
+    polish_failure = None
+    try:
+        best = find_periodic_gait(
+            replace(base, touchdown=td),
+            guess=td,
+            flight_time=tf,
+            free=tuple(free),
+            executor=executor,
+            seeding=False,
+        )
+        best_metrics = gait_metrics(best, executor)
+    except SimulationFailure as exc:  # SLSQP's point does not polish into a feasible gait
+        polish_failure = str(exc)
+        best, best_metrics = ref, ref_metrics
     key = "positive_work_J" if objective == "work" else None
 
     def value(m):
@@ -232,6 +254,7 @@ def optimize_gait(
         "reference": record(ref, ref_metrics),
         "optimum": record(best, best_metrics),
         "reduction": (ref_v - opt_v) / ref_v if ref_v else 0.0,
+        "polish_failure": polish_failure,
         "slsqp": {
             "success": bool(raw.success),
             "message": str(raw.message),

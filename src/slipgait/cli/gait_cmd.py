@@ -75,7 +75,7 @@ def register(sub) -> None:
     o.add_argument("--torque-limit", type=float, help="N m, bound on every |tau| (optional)")
     o.add_argument("--config", metavar="FILE", help="TOML configuration")
     o.add_argument("--out", metavar="DIR", default="results/optimize", help="output directory")
-    o.add_argument("--max-iterations", type=int, default=30)
+    o.add_argument("--max-iterations", type=int, default=100)
     o.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     o.set_defaults(func=run_optimize_cmd)
 

@@ -65,7 +65,7 @@ class OutputOptions:
         Frames per second of the GIF (real time).
     """
 
-    sample_rate_hz: float = 10_000.0
+    sample_rate_hz: float = 4_000.0
     figures: bool = True
     animation: bool = True
     animation_fps: float = 20.0
