@@ -62,13 +62,12 @@ from slipgait.fast.kernels import (
     touchdown_polar,
 )
 from slipgait.simulation.hop import (
-    _PENETRATION_ROUNDOFF,
-    _RESTART_DELAY,
     HopProblem,
     HopResult,
     PhaseResult,
     TouchdownState,
     _raise_from,
+    flight_to_touchdown,
     simulate_hop,
 )
 from slipgait.slip.model import LinearSpring, Slip
@@ -470,86 +469,37 @@ def simulate_flight_fast(
 
 
 def _integrate_flight_fast(p, y0, opt, t0: float) -> CompiledOdeResult:
-    """``slipgait.simulation.hop._integrate_flight`` on compiled integrations.
-
-    The same logic line by line, with the reference's constants (``_PENETRATION_ROUNDOFF``,
-    ``_RESTART_DELAY``): a change there must be mirrored here; the grazing cases of
-    ``tests/test_fast.py`` (tangential landing, dips below the ground, a restart) compare them.
-    """
-    contact_tolerance = opt.contact_tolerance
+    """The reference's touchdown logic (:func:`slipgait.simulation.hop.flight_to_touchdown`)
+    on compiled integrations."""
     names = _TOUCHDOWN_NAMES
-    t_start, y_start = 0.0, y0
-    segments: list[CompiledOdeResult] = []
-    t_td = None
-    while True:
+
+    def integrate(t_start, y_start):
         out = dop853(
             FLIGHT, GUARDS_TOUCHDOWN, p, t_start, y_start, opt.max_flight_time, opt.rtol,
             opt.atol, opt.max_step, True,
         )  # fmt: skip
-        raw = _wrap(out, names, True)
-        segments.append(raw)
-        if raw.status != 1:
-            break
-        if len(raw.t_events[0]):
-            t_td = raw.t_events[0][0]
-            break
-        if len(raw.t_events[1]) == 0:
-            break  # another (failure) guard
-        t_min = raw.t_events[1][0]
-        y_min = raw.y_events[1][0]
-        if y_min[3] <= contact_tolerance:
-            t_td = t_min  # tangential contact: the foot lands (nearly) at rest
-            if y_min[3] < -_PENETRATION_ROUNDOFF:  # went through the ground: first root
-                s = raw.sol
-                t_td, _ = brentq_guard(
-                    GUARDS_TOUCHDOWN, 0, p, s.ts, s.t_old, s.h, s.y_old, s.F,
-                    float(raw.t[-2]), float(t_min), 1e-15, 4.0 * np.finfo(float).eps,
-                )  # fmt: skip
-            break
-        t_start = t_min + _RESTART_DELAY
-        y_start = raw.sol(t_start)
-    ts = np.concatenate([seg.sol.ts[:-1] for seg in segments] + [segments[-1].sol.ts[-1:]])
-    sol = DenseSolution.join(ts, [seg.sol for seg in segments])
-    t_all = np.concatenate([seg.t for seg in segments])
-    y_all = np.concatenate([seg.y for seg in segments], axis=1)
-    t_events = [np.concatenate([seg.t_events[i] for seg in segments]) for i in range(len(names))]
-    y_events = [
-        np.concatenate([seg.y_events[i].reshape(-1, y0.size) for seg in segments])
-        for i in range(len(names))
-    ]
-    last = segments[-1]
-    result = CompiledOdeResult(
-        t=t_all,
-        y=y_all,
-        sol=sol,
-        t_events=t_events,
-        y_events=y_events,
-        nfev=sum(seg.nfev for seg in segments),
-        nsteps=sum(seg.nsteps for seg in segments),
-        status=last.status,
-        message=last.message,
-        segments=segments,
-    )
-    if t_td is None:  # the last segment ended on a failure guard or at max_flight_time
-        _raise_from(
-            last,
-            names,
-            "flight",
-            t0,
-            lambda y: y,
-            (
-                "no_touchdown",
-                f"the foot did not reach the ground within "
-                f"max_flight_time = {opt.max_flight_time} s",
-            ),
-        )
-    y_td = sol(t_td)
-    keep = t_all < t_td
-    result.t = np.append(t_all[keep], t_td)
-    result.y = np.column_stack((y_all[:, keep], y_td))
-    result.t_events[0] = np.array([t_td])
-    result.y_events[0] = y_td[None, :]
-    return result
+        return _wrap(out, names, True)
+
+    def first_root(raw, t_a, t_b):
+        s = raw.sol
+        t, _ = brentq_guard(
+            GUARDS_TOUCHDOWN, 0, p, s.ts, s.t_old, s.h, s.y_old, s.F, t_a, t_b, 1e-15,
+            4.0 * np.finfo(float).eps,
+        )  # fmt: skip
+        return t
+
+    def join(ts, segments):
+        return DenseSolution.join(ts, [seg.sol for seg in segments])
+
+    def result(segments, **fields):
+        last = segments[-1]
+        return CompiledOdeResult(
+            **fields, nfev=sum(seg.nfev for seg in segments),
+            nsteps=sum(seg.nsteps for seg in segments), status=last.status,
+            message=last.message, segments=segments,
+        )  # fmt: skip
+
+    return flight_to_touchdown(integrate, first_root, join, result, y0, opt, names, t0)
 
 
 def simulate_hop_fast(problem: HopProblem, t0: float = 0.0, foot_x: float = 0.0) -> HopResult:

@@ -499,37 +499,58 @@ def _foot_height(t: float, sol) -> float:
 
 
 def _integrate_flight(rhs, y0, opt: SimulationOptions, events, names, t0: float):
-    """Integrate the flight until the foot reaches the ground, robust to grazing contact.
-
-    A foot that lands (nearly) at rest touches the ground tangentially, so ``y_f`` may dip
-    below zero and come back within one step, and a sign-change guard alone would miss it.  A
-    second terminal guard stops at every minimum of the foot height (``y_f' = 0``, direction
-    +1, offset by ``_FOOT_MIN_OFFSET``); a minimum below the ground means the foot went through
-    it between two steps: the touchdown is the first root of ``y_f`` before it (brentq on the
-    dense output); a minimum above the ground but within ``contact_tolerance`` is a tangential
-    touchdown at the minimum.  A minimum above the ground
-    restarts the integration just after it.
+    """Integrate the flight with scipy's solve_ivp until touchdown (:func:`flight_to_touchdown`).
 
     Returns an OptimizeResult with the fields of solve_ivp's (``t``, ``y``, ``sol``,
     ``t_events``, ``y_events``, ``nfev``, ``status``, ``message``) over the whole flight, cut at
     the touchdown, and ``segments``, the raw results of every restart.
+    """
+
+    def integrate(t_start, y_start):
+        return solve_ivp(
+            rhs, (t_start, opt.max_flight_time), y_start, method=opt.method, rtol=opt.rtol,
+            atol=opt.atol, max_step=opt.max_step, events=events, dense_output=True,
+        )  # fmt: skip
+
+    def first_root(raw, t_a, t_b):
+        return brentq(_foot_height, t_a, t_b, args=(raw.sol,), xtol=1e-15)
+
+    def join(ts, segments):
+        return OdeSolution(ts, [f for seg in segments for f in seg.sol.interpolants])
+
+    def result(segments, **fields):
+        last = segments[-1]
+        return OptimizeResult(
+            **fields, nfev=sum(seg.nfev for seg in segments), status=last.status,
+            message=last.message, segments=segments,
+        )  # fmt: skip
+
+    return flight_to_touchdown(integrate, first_root, join, result, y0, opt, names, t0)
+
+
+def flight_to_touchdown(integrate, first_root, join, result, y0, opt, names, t0: float):
+    """The flight's touchdown logic, robust to grazing contact, on any integrator.
+
+    A foot that lands (nearly) at rest touches the ground tangentially, so ``y_f`` may dip
+    below zero and come back within one step, and a sign-change guard alone would miss it.  A
+    second terminal guard (``names[1]``) stops at every minimum of the foot height (``y_f' = 0``,
+    direction +1, offset by ``_FOOT_MIN_OFFSET``); a minimum below the ground means the foot
+    went through it between two steps: the touchdown is the first root of ``y_f`` before it; a
+    minimum above the ground but within ``contact_tolerance`` is a tangential touchdown at the
+    minimum; a minimum higher up restarts the integration just after it.
+
+    ``integrate(t_start, y_start)`` returns a solve_ivp-like result (``status``, ``t``, ``y``,
+    ``t_events``, ``y_events``, dense ``sol`` with ``ts``); ``first_root(raw, t_a, t_b)`` the
+    root of the foot height on raw's dense output; ``join(ts, segments)`` one dense solution over
+    all segments; ``result(segments, t=, y=, sol=, t_events=, y_events=)`` the result object.
+    The reference path (scipy) and the compiled path (:mod:`slipgait.fast.hop`) both use it.
     """
     contact_tolerance = opt.contact_tolerance
     t_start, y_start = 0.0, y0
     segments = []
     t_td = None
     while True:
-        raw = solve_ivp(
-            rhs,
-            (t_start, opt.max_flight_time),
-            y_start,
-            method=opt.method,
-            rtol=opt.rtol,
-            atol=opt.atol,
-            max_step=opt.max_step,
-            events=events,
-            dense_output=True,
-        )
+        raw = integrate(t_start, y_start)
         segments.append(raw)
         if raw.status != 1:
             break
@@ -543,12 +564,12 @@ def _integrate_flight(rhs, y0, opt: SimulationOptions, events, names, t0: float)
         if y_min[3] <= contact_tolerance:
             t_td = t_min  # tangential contact: the foot lands (nearly) at rest
             if y_min[3] < -_PENETRATION_ROUNDOFF:  # went through the ground: first root
-                t_td = brentq(_foot_height, raw.t[-2], t_min, args=(raw.sol,), xtol=1e-15)
+                t_td = first_root(raw, float(raw.t[-2]), float(t_min))
             break
         t_start = t_min + _RESTART_DELAY
         y_start = raw.sol(t_start)
     ts = np.concatenate([seg.sol.ts[:-1] for seg in segments] + [segments[-1].sol.ts[-1:]])
-    sol = OdeSolution(ts, [f for seg in segments for f in seg.sol.interpolants])
+    sol = join(ts, segments)
     t_all = np.concatenate([seg.t for seg in segments])
     y_all = np.concatenate([seg.y for seg in segments], axis=1)
     t_events = [np.concatenate([seg.t_events[i] for seg in segments]) for i in range(len(names))]
@@ -556,21 +577,10 @@ def _integrate_flight(rhs, y0, opt: SimulationOptions, events, names, t0: float)
         np.concatenate([seg.y_events[i].reshape(-1, y0.size) for seg in segments])
         for i in range(len(names))
     ]
-    last = segments[-1]
-    result = OptimizeResult(
-        t=t_all,
-        y=y_all,
-        sol=sol,
-        t_events=t_events,
-        y_events=y_events,
-        nfev=sum(seg.nfev for seg in segments),
-        status=last.status,
-        message=last.message,
-        segments=segments,
-    )
+    out = result(segments, t=t_all, y=y_all, sol=sol, t_events=t_events, y_events=y_events)
     if t_td is None:  # the last segment ended on a failure guard or at max_flight_time
         _raise_from(
-            last,
+            segments[-1],
             names,
             "flight",
             t0,
@@ -583,11 +593,11 @@ def _integrate_flight(rhs, y0, opt: SimulationOptions, events, names, t0: float)
         )
     y_td = sol(t_td)
     keep = t_all < t_td
-    result.t = np.append(t_all[keep], t_td)
-    result.y = np.column_stack((y_all[:, keep], y_td))
-    result.t_events[0] = np.array([t_td])
-    result.y_events[0] = y_td[None, :]
-    return result
+    out.t = np.append(t_all[keep], t_td)
+    out.y = np.column_stack((y_all[:, keep], y_td))
+    out.t_events[0] = np.array([t_td])
+    out.y_events[0] = y_td[None, :]
+    return out
 
 
 def simulate_hop(problem: HopProblem, t0: float = 0.0, foot_x: float = 0.0) -> HopResult:
