@@ -302,6 +302,14 @@ class HopResult:
         return self.flight.t1 - self.stance.t0
 
 
+def _ivp(opt: SimulationOptions, rhs, t_span, y0, events):
+    """solve_ivp with the options' method and tolerances, bounded steps and dense output."""
+    return solve_ivp(
+        rhs, t_span, y0, method=opt.method, rtol=opt.rtol, atol=opt.atol, max_step=opt.max_step,
+        events=events, dense_output=True,
+    )  # fmt: skip
+
+
 def _event(fun, direction: float):
     fun.terminal = True
     fun.direction = direction
@@ -370,17 +378,7 @@ def simulate_stance(problem: HopProblem, t0: float = 0.0, foot_x: float = 0.0):
         "body_hits_ground",
     )
     y0 = np.concatenate((q0, dq0, s0))
-    raw = solve_ivp(
-        ctl.rhs,
-        (0.0, opt.max_stance_time),
-        y0,
-        method=opt.method,
-        rtol=opt.rtol,
-        atol=opt.atol,
-        max_step=opt.max_step,
-        events=events,
-        dense_output=True,
-    )
+    raw = _ivp(opt, ctl.rhs, (0.0, opt.max_stance_time), y0, events)
     if raw.status != 1 or len(raw.t_events[0]) == 0:
         _raise_from(
             raw,
@@ -457,17 +455,7 @@ def simulate_flight(
     if until == "plan_end":
         events = [_event(rates, -1.0), _event(lambda t, y: np.min(joint_heights(t, y)), -1.0)]
         names = ("zero_dynamics_diverged", "body_hits_ground")
-        raw = solve_ivp(
-            dyn.rhs,
-            (0.0, plan.duration),
-            y0,
-            method=opt.method,
-            rtol=opt.rtol,
-            atol=opt.atol,
-            max_step=opt.max_step,
-            events=events,
-            dense_output=True,
-        )
+        raw = _ivp(opt, dyn.rhs, (0.0, plan.duration), y0, events)
         if raw.status != 0:
             _raise_from(raw, names, "flight", t0, lambda y: y, ("integration_failed", ""))
         return PhaseResult("flight", t0, t0 + raw.t[-1], raw, dyn, 0.0), plan
@@ -507,10 +495,7 @@ def _integrate_flight(rhs, y0, opt: SimulationOptions, events, names, t0: float)
     """
 
     def integrate(t_start, y_start):
-        return solve_ivp(
-            rhs, (t_start, opt.max_flight_time), y_start, method=opt.method, rtol=opt.rtol,
-            atol=opt.atol, max_step=opt.max_step, events=events, dense_output=True,
-        )  # fmt: skip
+        return _ivp(opt, rhs, (t_start, opt.max_flight_time), y_start, events)
 
     def first_root(raw, t_a, t_b):
         return brentq(_foot_height, t_a, t_b, args=(raw.sol,), xtol=1e-15)
