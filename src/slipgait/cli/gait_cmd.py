@@ -1,4 +1,4 @@
-"""``slipgait gait``: periodic gaits - solve, sweep a family, pick the gentlest."""
+"""``slipgait gait``: families of periodic gaits - sweep one, pick the gentlest."""
 
 from __future__ import annotations
 
@@ -13,7 +13,9 @@ from slipgait.io.config import default_config, load_config
 
 
 def register(sub) -> None:
-    p = sub.add_parser("gait", help="periodic gaits: solve, sweep a family, optimize")
+    p = sub.add_parser(
+        "gait", help="families of periodic gaits: sweep along a parameter, optimize torque or work"
+    )
     gsub = p.add_subparsers(dest="gait_command", required=True, metavar="ACTION")
 
     s = gsub.add_parser(

@@ -12,7 +12,8 @@ from slipgait.io.config import default_config, load_config
 def register(sub) -> None:
     p = sub.add_parser(
         "hop",
-        help="simulate the paper's case study (or --config FILE) and write results",
+        help="solve the periodic gait nearest the paper's case study (or --config FILE), "
+        "simulate N hops, write results",
         description="Solve for the periodic gait nearest the configured touchdown state (the "
         "paper's case study by default), simulate N hops of it (stance SLIP-synchronized -> "
         "takeoff -> flight with cubic shank/thigh -> touchdown) and write trajectory.csv, "
