@@ -67,6 +67,8 @@ from slipgait.simulation.hop import (
     PhaseResult,
     TouchdownState,
     _raise_from,
+    check_takeoff,
+    check_touchdown_conditioning,
     flight_to_touchdown,
     simulate_hop,
 )
@@ -377,34 +379,14 @@ def simulate_stance_fast(problem: HopProblem, t0: float = 0.0, foot_x: float = 0
     ctl = CompiledSynchronizationController(ch, slip, problem.gains)
     p[P_R0] = slip.rest_length
     rc0 = stance_conditioning(p, *q0)
-    if rc0 < opt.singular_tolerance:
-        raise SimulationFailure(
-            "singular_decoupling",
-            "stance",
-            t0,
-            f"the decoupling matrix of eq. 31 is near-singular at touchdown "
-            f"(sigma_min/sigma_max = {rc0:.3g} < {opt.singular_tolerance:.3g})",
-            np.concatenate((q0, dq0, s0)),
-        )
+    check_touchdown_conditioning(rc0, opt, t0, np.concatenate((q0, dq0, s0)))
     y0 = np.concatenate((q0, dq0, s0))
     out = dop853(
         STANCE, GUARDS_STANCE, p, 0.0, y0, opt.max_stance_time, opt.rtol, opt.atol,
         opt.max_step, True,
     )  # fmt: skip
     raw = _wrap(out, _STANCE_NAMES, True)
-    if raw.status != 1 or len(raw.t_events[0]) == 0:
-        _raise_from(
-            raw,
-            _STANCE_NAMES,
-            "stance",
-            t0,
-            lambda y: y,
-            (
-                "no_takeoff",
-                f"the spring did not return to rest length within "
-                f"max_stance_time = {opt.max_stance_time} s",
-            ),
-        )
+    check_takeoff(raw, _STANCE_NAMES, opt, t0)
     return PhaseResult("stance", t0, t0 + raw.t[-1], raw, ctl, foot_x), slip
 
 

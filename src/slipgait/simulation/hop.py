@@ -335,6 +335,38 @@ def _raise_from(raw, names, phase, t0, state_fn, limit_msg):
     raise SimulationFailure(limit_msg[0], phase, t0 + raw.t[-1], limit_msg[1], raw.y[:, -1])
 
 
+def check_touchdown_conditioning(rc0: float, opt: SimulationOptions, t0: float, state) -> None:
+    """Raise singular_decoupling when the stance starts on the singular set of eq. 33 (the
+    guard, which watches for a downward crossing, cannot see a start below its threshold)."""
+    if rc0 < opt.singular_tolerance:
+        raise SimulationFailure(
+            "singular_decoupling",
+            "stance",
+            t0,
+            f"the decoupling matrix of eq. 31 is near-singular at touchdown "
+            f"(sigma_min/sigma_max = {rc0:.3g} < {opt.singular_tolerance:.3g})",
+            state,
+        )
+
+
+def check_takeoff(raw, names, opt: SimulationOptions, t0: float) -> None:
+    """Raise the stance's failure (a guard, or no takeoff within max_stance_time) unless
+    ``raw`` (solve_ivp-like) ended on the takeoff guard."""
+    if raw.status != 1 or len(raw.t_events[0]) == 0:
+        _raise_from(
+            raw,
+            names,
+            "stance",
+            t0,
+            lambda y: y,
+            (
+                "no_takeoff",
+                f"the spring did not return to rest length within "
+                f"max_stance_time = {opt.max_stance_time} s",
+            ),
+        )
+
+
 def simulate_stance(problem: HopProblem, t0: float = 0.0, foot_x: float = 0.0):
     """Integrate the synchronized stance from ``problem.touchdown`` until takeoff.
 
@@ -352,15 +384,7 @@ def simulate_stance(problem: HopProblem, t0: float = 0.0, foot_x: float = 0.0):
     ctl = SynchronizationController(ch, slip, problem.gains)
     r0 = slip.rest_length
     rc0 = ctl.conditioning(q0)
-    if rc0 < opt.singular_tolerance:
-        raise SimulationFailure(
-            "singular_decoupling",
-            "stance",
-            t0,
-            f"the decoupling matrix of eq. 31 is near-singular at touchdown "
-            f"(sigma_min/sigma_max = {rc0:.3g} < {opt.singular_tolerance:.3g})",
-            np.concatenate((q0, dq0, s0)),
-        )
+    check_touchdown_conditioning(rc0, opt, t0, np.concatenate((q0, dq0, s0)))
 
     events = [
         _event(lambda t, y: y[2 * n] - r0, 1.0),
@@ -379,19 +403,7 @@ def simulate_stance(problem: HopProblem, t0: float = 0.0, foot_x: float = 0.0):
     )
     y0 = np.concatenate((q0, dq0, s0))
     raw = _ivp(opt, ctl.rhs, (0.0, opt.max_stance_time), y0, events)
-    if raw.status != 1 or len(raw.t_events[0]) == 0:
-        _raise_from(
-            raw,
-            names,
-            "stance",
-            t0,
-            lambda y: y,
-            (
-                "no_takeoff",
-                f"the spring did not return to rest length within "
-                f"max_stance_time = {opt.max_stance_time} s",
-            ),
-        )
+    check_takeoff(raw, names, opt, t0)
     return PhaseResult("stance", t0, t0 + raw.t[-1], raw, ctl, foot_x), slip
 
 
