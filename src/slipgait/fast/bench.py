@@ -12,7 +12,8 @@
 * ``ratio``: the first over the second;
 * ``gait_find_time_s``, ``gait_find_hop_evaluations``: the default fixed-point solve of
   ``slipgait hop`` (:func:`~slipgait.analysis.periodic.find_periodic_gait` from the configured
-  touchdown state, which keeps Table 2's shank and thigh angles), median wall time;
+  touchdown state, which keeps Table 2's shank and thigh angles), median wall time; the same
+  solve from Table 2 as printed (seeded, since its stance diverges) is in ``details``;
 * ``batch_hops_per_s``: independent hop evaluations (plan-end map: stance, flight plan, flight
   to its end, eq. 11) of a grid of touchdown states around the gait through a
   ``ProcessPoolExecutor`` on all CPUs, the executor path of ``slipgait gait sweep`` and the
@@ -42,6 +43,21 @@ import numpy as np
 __all__ = ["measure", "mujoco_model_xml", "machine"]
 
 _MJ_STEP = 1e-4
+
+
+def _table2_solve(base) -> dict:
+    """The same solve started from Table 2 as printed (its stance diverges, so the solver
+    seeds from it, :func:`~slipgait.analysis.periodic.find_periodic_gait`): one timing."""
+    from slipgait.analysis.periodic import find_periodic_gait
+    from slipgait.simulation.hop import TouchdownState
+
+    t0 = time.perf_counter()
+    g = find_periodic_gait(replace(base, touchdown=TouchdownState.table2()))
+    return {
+        "table2_as_printed_time_s": time.perf_counter() - t0,
+        "table2_as_printed_hop_evaluations": int(g.map_evaluations),
+        "table2_as_printed_seed": g.seed,
+    }
 
 
 def machine() -> dict:
@@ -274,6 +290,7 @@ def measure(engine: str = "fast", quick: bool = False, hop_command: bool = False
                 "iterations": int(gait.iterations),
                 "residual": float(gait.residual),
                 "theta3": float(gait.touchdown.theta[2]),
+                **_table2_solve(base),
             },
             "batch": batch,
             "cold_start": cold,
