@@ -70,6 +70,7 @@ from slipgait.simulation.hop import (
     check_takeoff,
     check_touchdown_conditioning,
     flight_to_touchdown,
+    no_flight,
     simulate_hop,
 )
 from slipgait.slip.model import LinearSpring, Slip
@@ -395,13 +396,7 @@ def _plan(problem: HopProblem, p: np.ndarray, q, dq, t0: float) -> CubicProfile:
     tf_fixed = -1.0 if problem.flight_time is None else float(problem.flight_time)
     tf = _flight_plan(p, q, dq, target.q, target.dq, tf_fixed)
     if not math.isfinite(tf):
-        raise SimulationFailure(
-            "no_flight",
-            "flight",
-            t0,
-            "the ballistic CoM never comes down to its height in the touchdown posture",
-            np.concatenate((q, dq)),
-        )
+        raise no_flight(t0, q, dq)
     coeffs = p[P_PLAN : P_PLAN + 8].reshape(2, 4).copy()
     coeffs.setflags(write=False)
     return CubicProfile(coeffs, float(tf))

@@ -248,6 +248,27 @@ def _chain_terms(p, q0, q1, q2, dq0, dq1, dq2):
 
 
 @_jit
+def _decoupling(fac, l00, l01, l10, l11, jc):
+    """A = (d lambda/dq) D^-1 Mt (eq. 31), Mt = [[-1, 0], [1, -1], [0, 1]], from the LDL factor
+    of D, Lam = d(rho, psi)/dc and J_c.  Returns ``(A as 4 entries, d rho/dq, d psi/dq,
+    D^-1 Mt[:, 0], D^-1 Mt[:, 1])``; the controller and the conditioning guard share it."""
+    jx0, jx1, jx2, jy0, jy1, jy2 = jc
+    x0 = _ldl3_solve(fac, -1.0, 1.0, 0.0)
+    x1 = _ldl3_solve(fac, 0.0, -1.0, 1.0)
+    a0 = l00 * jx0 + l01 * jy0
+    a1 = l00 * jx1 + l01 * jy1
+    a2 = l00 * jx2 + l01 * jy2
+    b0 = l10 * jx0 + l11 * jy0
+    b1 = l10 * jx1 + l11 * jy1
+    b2 = l10 * jx2 + l11 * jy2
+    m00 = a0 * x0[0] + a1 * x0[1] + a2 * x0[2]
+    m01 = a0 * x1[0] + a1 * x1[1] + a2 * x1[2]
+    m10 = b0 * x0[0] + b1 * x0[1] + b2 * x0[2]
+    m11 = b0 * x1[0] + b1 * x1[1] + b2 * x1[2]
+    return (m00, m01, m10, m11), (a0, a1, a2), (b0, b1, b2), x0, x1
+
+
+@_jit
 def stance_control(p, q0, q1, q2, dq0, dq1, dq2, r, phi, dr, dphi):
     """Synchronization controller (eqs. 20-32) at one instant, scalar form.
 
@@ -276,20 +297,12 @@ def stance_control(p, q0, q1, q2, dq0, dq1, dq2, r, phi, dr, dphi):
     kap1 = -2.0 * drho * dpsi * ir
     # D^-1 [Mt, N], Mt = [[-1, 0], [1, -1], [0, 1]]
     fac = _ldl3(dmat[0], dmat[1], dmat[2], dmat[3], dmat[4], dmat[5])
-    x00, x01, x02 = _ldl3_solve(fac, -1.0, 1.0, 0.0)
-    x10, x11, x12 = _ldl3_solve(fac, 0.0, -1.0, 1.0)
     y0, y1, y2 = _ldl3_solve(fac, nvec[0], nvec[1], nvec[2])
-    # d lambda/dq = Lam J_c
-    a0 = l00 * jx0 + l01 * jy0
-    a1 = l00 * jx1 + l01 * jy1
-    a2 = l00 * jx2 + l01 * jy2
-    b0 = l10 * jx0 + l11 * jy0
-    b1 = l10 * jx1 + l11 * jy1
-    b2 = l10 * jx2 + l11 * jy2
-    m00 = a0 * x00 + a1 * x01 + a2 * x02
-    m01 = a0 * x10 + a1 * x11 + a2 * x12
-    m10 = b0 * x00 + b1 * x01 + b2 * x02
-    m11 = b0 * x10 + b1 * x11 + b2 * x12
+    (m00, m01, m10, m11), (a0, a1, a2), (b0, b1, b2), x0, x1 = _decoupling(
+        fac, l00, l01, l10, l11, jc
+    )
+    x00, x01, x02 = x0
+    x10, x11, x12 = x1
     f0 = -(a0 * y0 + a1 * y1 + a2 * y2) + (l00 * drift[0] + l01 * drift[1]) + kap0
     f1 = -(b0 * y0 + b1 * y1 + b2 * y2) + (l10 * drift[0] + l11 * drift[1]) + kap1
     mtot = p[P_MTOT]
@@ -312,24 +325,12 @@ def stance_conditioning(p, q0, q1, q2):
     sigma_min = |det A| / sigma_max."""
     _, dmat, _, c, jc, _ = _chain_terms(p, q0, q1, q2, 0.0, 0.0, 0.0)
     cx, cy = c
-    jx0, jx1, jx2, jy0, jy1, jy2 = jc
     rho = math.hypot(cx, cy)
     rho2 = rho * rho
     l00, l01 = cx / rho, cy / rho
     l10, l11 = cy / rho2, -cx / rho2
     fac = _ldl3(dmat[0], dmat[1], dmat[2], dmat[3], dmat[4], dmat[5])
-    x00, x01, x02 = _ldl3_solve(fac, -1.0, 1.0, 0.0)
-    x10, x11, x12 = _ldl3_solve(fac, 0.0, -1.0, 1.0)
-    a0 = l00 * jx0 + l01 * jy0
-    a1 = l00 * jx1 + l01 * jy1
-    a2 = l00 * jx2 + l01 * jy2
-    b0 = l10 * jx0 + l11 * jy0
-    b1 = l10 * jx1 + l11 * jy1
-    b2 = l10 * jx2 + l11 * jy2
-    m00 = a0 * x00 + a1 * x01 + a2 * x02
-    m01 = a0 * x10 + a1 * x11 + a2 * x12
-    m10 = b0 * x00 + b1 * x01 + b2 * x02
-    m11 = b0 * x10 + b1 * x11 + b2 * x12
+    (m00, m01, m10, m11), _, _, _, _ = _decoupling(fac, l00, l01, l10, l11, jc)
     smax = 0.5 * (math.hypot(m00 + m11, m01 - m10) + math.hypot(m00 - m11, m01 + m10))
     if smax == 0.0:
         return 0.0

@@ -407,6 +407,18 @@ def simulate_stance(problem: HopProblem, t0: float = 0.0, foot_x: float = 0.0):
     return PhaseResult("stance", t0, t0 + raw.t[-1], raw, ctl, foot_x), slip
 
 
+def no_flight(t0: float, q, dq) -> SimulationFailure:
+    """The failure of a takeoff after which the ballistic CoM never comes back down to its
+    height in the touchdown posture (no ballistic flight time)."""
+    return SimulationFailure(
+        "no_flight",
+        "flight",
+        t0,
+        "the ballistic CoM never comes down to its height in the touchdown posture",
+        np.concatenate((q, dq)),
+    )
+
+
 def simulate_flight(
     problem: HopProblem,
     q: np.ndarray,
@@ -436,13 +448,7 @@ def simulate_flight(
     else:
         tf = ballistic_flight_time(c[1], vc[1], ch.com(target.q)[1], ch.gravity)
         if not math.isfinite(tf):
-            raise SimulationFailure(
-                "no_flight",
-                "flight",
-                t0,
-                "the ballistic CoM never comes down to its height in the touchdown posture",
-                np.concatenate((q, dq)),
-            )
+            raise no_flight(t0, q, dq)
     plan = CubicProfile.hermite(q[: n - 1], dq[: n - 1], target.q[: n - 1], target.dq[: n - 1], tf)
     dyn = FlightDynamics(ch, plan)
     y0 = np.array([q[-1], dq[-1], foot_x, 0.0, 0.0, 0.0])
