@@ -164,11 +164,34 @@ GUARDS_TOUCHDOWN = GS_TOUCHDOWN
 GUARDS_PLAN_END = GS_PLAN_END
 
 
+_LAST_PACKED: tuple = (None, None)
+"""(problem, its parameter vector without SLIP and plan): a hop packs the same problem four
+times (SLIP start, stance, flight plan, flight), so the last one is kept (one tuple, replaced
+whole, so that threads see either the old or the new pair)."""
+
+
 def pack_parameters(problem, slip=None, plan=None) -> np.ndarray:
     """The parameter vector (layout ``slipgait.models.layout.PARAMS``) of ``problem`` (a
     HopProblem), with the SLIP's stiffness and rest length when ``slip`` is given (otherwise
     the stiffness of ``problem.stiffness_per_mass`` and rest length 0), and the flight
     profile's coefficients when ``plan`` (a CubicProfile) is given."""
+    global _LAST_PACKED
+    last_problem, last_p = _LAST_PACKED
+    if last_problem is problem:  # frozen: the same object packs the same numbers
+        p = last_p.copy()
+    else:
+        p = _pack_problem(problem)
+        _LAST_PACKED = (problem, p.copy())
+    if slip is not None:
+        p[P_STIFF] = slip.spring.stiffness
+        p[P_R0] = slip.rest_length
+    if plan is not None:
+        pack_plan(p, plan.coeffs, plan.duration)
+        p[P_HOLD] = plan.hold
+    return p
+
+
+def _pack_problem(problem) -> np.ndarray:
     ch, opt = problem.chain, problem.options
     p = np.zeros(P_SIZE)
     p[P_CMAT : P_CMAT + 9] = ch.cmat.ravel()
@@ -177,11 +200,7 @@ def pack_parameters(problem, slip=None, plan=None) -> np.ndarray:
     p[P_G] = ch.gravity
     p[P_KP] = problem.gains.kp
     p[P_KD] = problem.gains.kd
-    if slip is None:
-        p[P_STIFF] = stiffness_from(problem.stiffness_per_mass, ch.total_mass)
-    else:
-        p[P_STIFF] = slip.spring.stiffness
-        p[P_R0] = slip.rest_length
+    p[P_STIFF] = stiffness_from(problem.stiffness_per_mass, ch.total_mass)
     p[P_LEN : P_LEN + 3] = ch.length
     p[P_MAX_RATE] = opt.max_joint_rate
     p[P_SING_TOL] = opt.singular_tolerance
@@ -194,9 +213,6 @@ def pack_parameters(problem, slip=None, plan=None) -> np.ndarray:
     p[P_GROUND] = problem.ground_height
     p[P_R0_SCALE] = problem.rest_length_scale
     p[P_HOLD] = prof.hold_time
-    if plan is not None:
-        pack_plan(p, plan.coeffs, plan.duration)
-        p[P_HOLD] = plan.hold
     return p
 
 
