@@ -149,7 +149,11 @@ def test_solver_failure_reports_best():
         find_periodic_gait(base, free=("dtheta3",), max_iterations=3, seeding=False)
     assert info.value.kind == "no_periodic_gait"
     assert info.value.residual > 1e-10 or math.isinf(info.value.residual)
-    assert "best eq. 11 residual" in str(info.value)
+    text = str(info.value)
+    # the reason first, in the user's terms, then what to try; no scipy internals
+    assert text.startswith("no_periodic_gait: no periodic gait")
+    assert "residual" in text and "try " in text
+    assert "termination condition" not in text and "at t = " not in text
 
 
 # ------------------------------------------------------------------ impact

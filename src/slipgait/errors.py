@@ -11,9 +11,11 @@ Two families, matching the CLI's exit statuses (see ``slipgait --help``):
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-__all__ = ["SlipgaitError", "ConfigError", "SimulationFailure"]
+__all__ = ["SlipgaitError", "ConfigError", "SimulationFailure", "format_state", "TIMED_PHASES"]
 
 
 class SlipgaitError(Exception):
@@ -29,6 +31,23 @@ class ConfigError(SlipgaitError, ValueError):
         super().__init__(f"{field}: {reason}")
 
 
+TIMED_PHASES = ("stance", "flight", "touchdown", "takeoff")
+"""The phases of a hop: a failure there happened at a time since the start of the hop.  A
+solver, a study or a comparison has no such time, and its message gives none."""
+
+
+def format_state(state, labels=None) -> str:
+    """``theta1=0.314725 rad, theta2=-0.524763 rad, ...``: each entry of ``state`` with its
+    name and unit from ``labels`` (``(name, unit)`` pairs; entries without a label are
+    ``x[i]``)."""
+    labels = tuple(labels or ())
+    parts = []
+    for i, v in enumerate(np.asarray(state, dtype=float).ravel()):
+        name, unit = labels[i] if i < len(labels) else (f"x[{i}]", "")
+        parts.append(f"{name}={v:.6g}" + (f" {unit}" if unit and unit != "1" else ""))
+    return ", ".join(parts)
+
+
 class SimulationFailure(SlipgaitError, RuntimeError):
     """The simulation stopped before completing a hop.
 
@@ -36,30 +55,40 @@ class SimulationFailure(SlipgaitError, RuntimeError):
     ----------
     kind : str
         Machine-readable cause: ``singular_decoupling``, ``zero_dynamics_diverged``,
-        ``no_takeoff``, ``no_touchdown``, ``body_hits_ground``, ``foot_does_not_lift``,
-        ``no_flight``, ``integration_failed``.
+        ``joint_rate_at_touchdown``, ``no_takeoff``, ``no_touchdown``, ``body_hits_ground``,
+        ``foot_does_not_lift``, ``no_flight``, ``no_landing``, ``invalid_touchdown``,
+        ``integration_failed``, ``no_periodic_gait``, ... (README, "Errors and exit statuses").
     phase : str
-        ``stance`` or ``flight``.
+        ``stance``, ``flight`` or ``touchdown`` (:data:`TIMED_PHASES`), or what else failed
+        (``solver``, ``study``, ``compare``).
     time : float
-        s, time of the failure since the start of the hop.
+        s, time of the failure since the start of the hop; NaN where there is none (given as
+        None, or a phase outside :data:`TIMED_PHASES`).
     state : ndarray or None
         The state vector of that phase at ``time`` (layout documented by the phase).
+    labels : tuple of (name, unit) or None
+        The name and unit of each entry of ``state`` (``("theta1", "rad")``, ...), from the
+        phase's layout (:func:`slipgait.models.layout.state_labels`); the message names every
+        entry with them.
     """
 
     def __init__(
         self,
         kind: str,
         phase: str,
-        time: float,
+        time: float | None,
         message: str,
         state: np.ndarray | None = None,
+        labels=None,
     ) -> None:
         self.kind = kind
         self.phase = phase
-        self.time = float(time)
+        timed = time is not None and phase in TIMED_PHASES
+        self.time = float(time) if timed else math.nan
         self.state = None if state is None else np.asarray(state, dtype=float)
+        self.labels = None if labels is None else tuple((str(n), str(u)) for n, u in labels)
         self.message = message
-        where = f"{phase} at t = {self.time:.6g} s"
+        where = f"{phase} at t = {self.time:.6g} s" if timed else phase
         if self.state is not None:
-            where += " with state " + np.array2string(self.state, precision=6, max_line_width=10**6)
+            where += "; " + format_state(self.state, self.labels)
         super().__init__(f"{kind}: {message} ({where})")

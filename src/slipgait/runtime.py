@@ -1,4 +1,4 @@
-"""Process-level plumbing shared by every layer: worker pools and interrupts.
+"""Process-level plumbing shared by every layer: worker pools, interrupts, compiled kernels.
 
 Worker pools
 ------------
@@ -18,6 +18,18 @@ a flag before raising ``KeyboardInterrupt``.  Compiled code can swallow that exc
 and llvmlite turned it into a ``SystemError``, or dropped it, in 3 of 129 interrupt trials), so
 code that commits results calls :func:`raise_if_interrupted` first: an interrupted run never
 moves its output into place, whatever happened to the exception.
+
+Compiled kernels
+----------------
+:func:`jit` is ``numba.njit(cache=True, **options)`` where numba can write its cache, and
+``numba.njit(**options)`` where it cannot: numba looks for a writable ``__pycache__`` beside the
+source, then ``NUMBA_CACHE_DIR`` or the user's cache directory, and raises ``RuntimeError`` ("no
+locator available") at decoration time, that is on import, when none is writable (a read-only
+install with a read-only home: every command failed, ``config --check`` included).  Without a
+cache the kernels still work, compiled on first use in every process; one line on stderr says
+so.  :func:`announce_compiles` (called by the CLI) prints one line when the first kernel is
+actually compiled (numba's ``numba:compile`` event fires on a cache miss only), so the 20-40 s
+of a first run are not silent.
 """
 
 from __future__ import annotations
@@ -35,6 +47,9 @@ __all__ = [
     "install_interrupt_handler",
     "interrupted",
     "raise_if_interrupted",
+    "jit",
+    "announce_compiles",
+    "kernel_cache_available",
 ]
 
 _PR_SET_PDEATHSIG = 1
@@ -44,6 +59,7 @@ _WATCHDOG_PERIOD_S = 0.5
 def _exit_with_parent(parent_pid: int) -> None:
     """Pool initializer: die with the parent; leave SIGINT to the parent."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _ANNOUNCE.clear()  # the parent has said it (a worker's compile is the parent's)
     if sys.platform.startswith("linux"):
         with contextlib.suppress(OSError, AttributeError):
             libc = ctypes.CDLL(None, use_errno=True)
@@ -99,3 +115,79 @@ def raise_if_interrupted() -> None:
     """Raise KeyboardInterrupt if an interrupt arrived, even one that compiled code swallowed."""
     if _INTERRUPTED.is_set():
         raise KeyboardInterrupt
+
+
+# ------------------------------------------------------------------------ compiled kernels
+_ANNOUNCE = threading.Event()
+_STATE = {"announced": False, "listening": False, "cache": True, "warned": False}
+_LOCK = threading.Lock()
+
+COMPILE_NOTICE = (
+    "slipgait: compiling the compiled engine's kernels (the first run after an install or a "
+    "change; about 30 s, cached afterwards)..."
+)
+NO_CACHE_WARNING = (
+    "slipgait: warning: numba cannot write its kernel cache (no writable __pycache__ beside the "
+    "package, NUMBA_CACHE_DIR or user cache directory): the kernels are compiled without a "
+    "cache, on every run (about 30 s)"
+)
+
+
+def announce_compiles() -> None:
+    """Print :data:`COMPILE_NOTICE` on stderr when a slipgait kernel is first compiled (not
+    when it is loaded from numba's cache) in this process."""
+    _ANNOUNCE.set()
+
+
+def kernel_cache_available() -> bool:
+    """False once a kernel could not be cached (:func:`jit` fell back to no cache)."""
+    return _STATE["cache"]
+
+
+def _listen_for_compiles(numba) -> None:
+    from numba.core import event
+
+    class _Notice(event.Listener):
+        def on_start(self, ev) -> None:
+            if not _ANNOUNCE.is_set() or _STATE["announced"]:
+                return
+            disp = (ev.data or {}).get("dispatcher")
+            module = getattr(getattr(disp, "py_func", None), "__module__", "") or ""
+            if module.startswith("slipgait"):
+                _STATE["announced"] = True
+                line = COMPILE_NOTICE
+                if not _STATE["cache"]:
+                    line = line.replace("; about 30 s, cached afterwards", "; about 30 s")
+                print(line, file=sys.stderr, flush=True)
+
+        def on_end(self, ev) -> None:
+            pass
+
+    event.register("numba:compile", _Notice())
+
+
+def jit(**options):
+    """``numba.njit(cache=True, **options)``, or without the cache where numba has nowhere to
+    write it (module docstring); use as ``_jit = jit(nogil=True)`` then ``_jit(fn)``."""
+    import numba
+
+    with _LOCK:
+        if not _STATE["listening"]:
+            _STATE["listening"] = True
+            with contextlib.suppress(ImportError, AttributeError):
+                _listen_for_compiles(numba)
+
+    def decorate(fn):
+        dispatcher = numba.njit(**options)(fn)
+        enable = getattr(dispatcher, "enable_caching", None)  # absent with NUMBA_DISABLE_JIT
+        if enable is not None:
+            try:
+                enable()
+            except RuntimeError:  # numba: "cannot cache function ...: no locator available"
+                _STATE["cache"] = False
+                if not _STATE["warned"]:
+                    _STATE["warned"] = True
+                    print(NO_CACHE_WARNING, file=sys.stderr, flush=True)
+        return dispatcher
+
+    return decorate

@@ -359,14 +359,14 @@ def solve_gait(
     if eq_err > 1e-4 or ineq_min < -1e-4:
         worst = names[int(np.argmin(value[1 + n_eq :]))] if ineq_min < -1e-4 else None
         reason = (
-            f"the {worst} constraint cannot be met"
+            f"the {worst} constraint cannot be met (the closest gait found misses it by "
+            f"{-ineq_min:.2g})"
             if worst
-            else "periodicity and the requested speed cannot be met together"
+            else "periodicity and the request cannot be met together (the closest gait found "
+            f"misses them by {eq_err:.2g})"
         )
         raise GaitSolveFailure(
-            f"no gait at {_describe(request)}: {reason} (SLSQP: {raw.message}; equality error "
-            f"{eq_err:.2g}, worst inequality {ineq_min:.2g}) after {evals.count} hop "
-            "evaluations",
+            f"no gait at {_describe(request)}: {reason}; {_TRY}; {evals.count} hop evaluations",
             x_opt,
             eq_err,
             evals.count,
@@ -376,7 +376,11 @@ def solve_gait(
     res, met, ok = evals.batch(x[None, :])
     if not ok[0]:
         raise GaitSolveFailure(
-            f"no gait at {_describe(request)}: the polished gait fails", x, math.inf, evals.count
+            f"no gait at {_describe(request)}: the gait found does not complete a hop once "
+            f"polished to periodicity; {_TRY}",
+            x,
+            math.inf,
+            evals.count,
         )
     residual = float(np.linalg.norm(res[0]))
     metrics = {name: float(v) for name, v in zip(METRICS.names, met[0], strict=True)}
@@ -395,10 +399,15 @@ def solve_gait(
     solved = replace(with_profile(base, x), touchdown=td, target=None, flight_time=float(x[6]))
     early = _early_touchdown(solved, td, float(x[6]))
     if early is not None:
-        problems.append(early)
+        problems.append(
+            f"its foot dips through the ground mid-flight ({early[1]})"
+            if early[0] == "early"
+            else early[1]
+        )
     if problems:
         raise GaitSolveFailure(
-            f"no gait at {_describe(request)}: after polishing, {'; '.join(problems)}",
+            f"no gait at {_describe(request)}: the gait found, polished to periodicity, misses "
+            f"the request: {'; '.join(problems)}; {_TRY}",
             x,
             residual,
             evals.count,
@@ -417,6 +426,12 @@ def solve_gait(
         request=request,
         binding=tuple(binding_constraints(metrics, request)),
     )
+
+
+_TRY = (
+    "try a lower speed or hop height, looser limits (--friction-limit, --torque-limit, "
+    "--clearance), or another criterion"
+)
 
 
 def _describe(request: GaitRequest) -> str:

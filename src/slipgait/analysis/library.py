@@ -331,7 +331,9 @@ def find_gait(
             msg = f"no gait at {target:g} m/s"
             if fastest is not None:
                 msg += f"; the nearest found on the way: {fastest:g} m/s"
-            raise GaitSolveFailure(f"{msg}: {reason}", np.array([v]), math.inf, 0)
+            raise GaitSolveFailure(
+                f"{msg}: {reason}", np.array([v]), math.inf, 0, (("speed", "m/s"),)
+            )
         gait = g
         fastest = v
         rows = rows + [_pseudo_row(g, v)]

@@ -32,6 +32,7 @@ from scipy.optimize import minimize
 
 from slipgait.analysis.families import gait_metrics
 from slipgait.analysis.periodic import (
+    GAIT_LABELS,
     GAIT_VARIABLES,
     _split,
     find_periodic_gait,
@@ -43,7 +44,13 @@ from slipgait.errors import ConfigError, SimulationFailure
 from slipgait.models.layout import FLIGHT, stance_layout
 from slipgait.simulation.hop import HopProblem
 
-__all__ = ["OBJECTIVES", "hop_profile", "optimize_gait"]
+__all__ = [
+    "OBJECTIVES",
+    "hop_profile",
+    "optimize_gait",
+    "constraint_report",
+    "InfeasibleOptimum",
+]
 
 OBJECTIVES = ("peak-torque", "work")
 _P = 20.0  # p-norm exponent of the smoothed peak torque
@@ -152,6 +159,88 @@ class _Cache:
         return self.value, self.grad
 
 
+class InfeasibleOptimum(SimulationFailure):
+    """No gait found meets the constraints (exit status 3 in the CLI): ``result`` is what
+    :func:`optimize_gait` returned, its ``optimum`` the best gait found."""
+
+    def __init__(self, result: dict, where: str = "") -> None:
+        self.result = result
+        w = result["worst_violation"]
+        unit = f" {w['unit']}" if w["unit"] else ""
+        opt = result["optimum"]
+        state = [*opt["touchdown_state"]["theta_rad"], *opt["touchdown_state"]["dtheta_rad_s"]]
+        state.append(opt["flight_time_s"])
+        super().__init__(
+            "infeasible",
+            "solver",
+            None,
+            f"no periodic gait meets the constraints: the best found has {w['label']} "
+            f"{w['value']:.4g}{unit} against the limit {w['limit']:.4g}{unit} (violation "
+            f"{w['violation']:.3g}{unit}); loosen the limit{where}",
+            np.array(state),
+            GAIT_LABELS[:7],
+        )
+
+
+BINDING = 0.01
+"""A constraint is binding at a gait when its value is within 1 % of its limit (for the lower
+bounds at 0: within 1e-3 N of the force, 1e-5 m of the clearance)."""
+FEASIBILITY_TOLERANCE = 1e-6
+"""Relative to the limit: a gait that exceeds a constraint by less is feasible (the polished
+gait meets the constraints to SLSQP's tolerance)."""
+
+
+def constraint_report(
+    base: HopProblem,
+    gait,
+    metrics: dict,
+    friction_limit: float,
+    torque_limit: float | None,
+) -> dict:
+    """Each constraint of :func:`optimize_gait` at ``gait`` (with its ``metrics``): value,
+    limit, violation (>= 0, in the constraint's unit) and whether it binds.
+
+    The torque limit is checked on the true peak |tau| of the event-based hop (the optimizer
+    bounds a smooth p-norm, which is above it), the foot clearance on the hop evaluated at the
+    plan end (its lowest point strictly inside the flight)."""
+    x = gait_vector(gait.problem)
+    td, tf = _split(x)
+    try:
+        _, info = plan_end_residual(with_profile(base, x), td, tf)
+        clearance = hop_profile(info)["min_clearance"]
+    except SimulationFailure:
+        clearance = -math.inf
+    peak = max(v for k, v in metrics.items() if k.startswith("peak_abs_tau_"))
+    rows = {
+        "friction": ("required friction coefficient", metrics["required_friction_coefficient"],
+                     friction_limit, "max", ""),
+        "vertical_force": ("min vertical ground force", metrics["min_stance_grf_y_N"], 0.0,
+                           "min", "N"),
+        "clearance": ("min foot height in flight", clearance, 0.0, "min", "m"),
+    }  # fmt: skip
+    if torque_limit is not None:
+        rows["torque"] = ("peak |tau|", peak, torque_limit, "max", "N m")
+    out = {}
+    for key, (label, value, limit, sense, unit) in rows.items():
+        over = value - limit if sense == "max" else limit - value
+        scale = max(abs(limit), 1.0)
+        if sense == "max":
+            binding = value >= (1.0 - BINDING) * limit
+        else:
+            binding = value <= {"vertical_force": 1e-3, "clearance": 1e-5}[key]
+        out[key] = {
+            "label": label,
+            "value": value,
+            "limit": limit,
+            "sense": sense,
+            "unit": unit,
+            "violation": max(0.0, over),
+            "feasible": over <= FEASIBILITY_TOLERANCE * scale,
+            "binding": bool(binding),
+        }
+    return out
+
+
 def optimize_gait(
     base: HopProblem,
     objective: str,
@@ -245,6 +334,10 @@ def optimize_gait(
             **m,
         }
 
+    checks = constraint_report(base, best, best_metrics, friction_limit, torque_limit)
+    violated = [c for c in checks.values() if not c["feasible"]]
+    worst = max(violated, key=lambda c: c["violation"] / max(abs(c["limit"]), 1.0), default=None)
+
     return {
         "objective": objective,
         "objective_unit": "J" if objective == "work" else "N m",
@@ -257,6 +350,14 @@ def optimize_gait(
         "reference": record(ref, ref_metrics),
         "optimum": record(best, best_metrics),
         "reduction": (ref_v - opt_v) / ref_v if ref_v else 0.0,
+        # the optimum meets every constraint; otherwise "optimum" is the best gait found and
+        # "worst_violation" the constraint it misses most (the CLI exits 3)
+        "feasible": not violated,
+        "constraints_at_optimum": checks,
+        "binding_constraints": [c["label"] for c in checks.values() if c["binding"]],
+        "worst_violation": None
+        if worst is None
+        else {k: worst[k] for k in ("label", "value", "limit", "unit", "violation")},
         "polish_failure": polish_failure,
         "slsqp": {
             "success": bool(raw.success),

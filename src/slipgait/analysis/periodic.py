@@ -85,6 +85,10 @@ GAIT_VARIABLES = (
 """Names of the gait unknowns: touchdown angles (rad), rates (rad/s), flight time (s), and the
 quintic flight profile's offsets of shank and thigh at a quarter and three quarters of the
 flight (rad; zero and held for the paper's cubic)."""
+GAIT_UNITS = ("rad",) * 3 + ("rad/s",) * 3 + ("s",) + ("rad",) * 4
+"""The unit of each of :data:`GAIT_VARIABLES`."""
+GAIT_LABELS = tuple(zip(GAIT_VARIABLES, GAIT_UNITS, strict=True))
+"""(name, unit) of each gait variable, for messages."""
 OFFSETS = GAIT_VARIABLES[7:]
 """The profile's shape variables."""
 
@@ -101,11 +105,18 @@ is the unweighted 2-norm."""
 class GaitSolveFailure(SimulationFailure):
     """The fixed-point solver did not reach its tolerance (exit status 3 in the CLI)."""
 
-    def __init__(self, message: str, best: np.ndarray, residual: float, nfev: int) -> None:
+    def __init__(
+        self, message: str, best: np.ndarray, residual: float, nfev: int, labels=None
+    ) -> None:
         self.best = best
         self.residual = residual
         self.nfev = nfev
-        super().__init__("no_periodic_gait", "solver", 0.0, message, best)
+        best = np.asarray(best, dtype=float)
+        if labels is None and best.size in (7, len(GAIT_LABELS)):  # a gait vector
+            if best.size > 7 and not np.any(best[7:]):  # the cubic's offsets: zero, held
+                best = best[:7]
+            labels = GAIT_LABELS[: best.size]
+        super().__init__("no_periodic_gait", "solver", None, message, best, labels)
 
 
 def _split(x: np.ndarray) -> tuple[TouchdownState, float]:
@@ -327,18 +338,19 @@ class _Reduced:
         return gait_residual(self.base, self.full(z), self.constraint)
 
 
-def _early_touchdown(base: HopProblem, td: TouchdownState, tf: float) -> str | None:
+def _early_touchdown(base: HopProblem, td: TouchdownState, tf: float) -> tuple[str, str] | None:
     """Check a solved gait with the physical touchdown guard: the foot must not reach the
     ground before the planned touchdown (eq. 11 is evaluated at tau = T_f and cannot see a foot
-    that dips through the ground earlier).  Returns a reason, or None when it lands as planned.
+    that dips through the ground earlier).  Returns (why, detail): ``early`` or ``fails``, or
+    None when it lands as planned.
     """
     try:
         hop = simulate_hop(problem_at(base, td, None, tf))
     except SimulationFailure as exc:
-        return f"the event-based hop fails ({exc.kind} in {exc.phase})"
+        return "fails", f"its hop with the touchdown guard fails: {exc.kind} in {exc.phase}"
     early = tf - (hop.flight.t1 - hop.flight.t0)
     if early > 1e-6:  # s; a landing at rest is located to ~1e-9 s
-        return f"the foot reaches the ground {early:.3g} s before the planned touchdown"
+        return "early", f"it reaches the ground {early:.3g} s before the planned touchdown"
     return None
 
 
@@ -417,6 +429,46 @@ def _seeds(base: HopProblem, guess: TouchdownState, seeding: bool):
         yield f"rates x{scale}", TouchdownState(guess.theta, tuple(scale * v for v in guess.dtheta))
 
 
+_TRY = (
+    "try another touchdown state ([touchdown] theta/dtheta; `slipgait config --default` has the "
+    "paper's), other free variables ([gait] free), or a gait on request (--speed, --hop-height)"
+)
+
+
+def _solver_stop(raw) -> str:
+    """Why least_squares stopped, in the user's terms (its ``status``, not its message)."""
+    if raw.status == 0:
+        return "ran out of iterations"
+    return "stalled"
+
+
+def _failure_message(best: tuple, tol: float, nfev: int) -> str:
+    """The message of a failed solve: the reason first, then what to try (module docstring)."""
+    norm, _, why, detail, label = best
+    seed = "" if label == "guess" else f", from the {label}"
+    if why == "early":
+        return (
+            f"no periodic gait: the solution the solver found (eq. 11 residual {norm:.2g}"
+            f"{seed}) is not a hop, its foot dips through the ground mid-flight ({detail}); "
+            f"{_TRY}; {nfev} hop evaluations"
+        )
+    if why == "nohop":
+        return (
+            f"no periodic gait: the starting touchdown state does not complete a hop ({detail}), "
+            f"nor does any seed derived from it; {_TRY}; {nfev} hop evaluations"
+        )
+    if why == "fails":
+        return (
+            f"no periodic gait: the solver stopped on a touchdown state whose hop fails "
+            f"({detail}{seed}); {_TRY}; {nfev} hop evaluations"
+        )
+    where = ", a local minimum, not a gait" if detail == "stalled" else ""
+    return (
+        f"no periodic gait near the guess: the solver {detail} at an eq. 11 residual of "
+        f"{norm:.2g}{where} (tolerance {tol:g}{seed}); {_TRY}; {nfev} hop evaluations"
+    )
+
+
 def find_periodic_gait(
     base: HopProblem,
     guess: TouchdownState | None = None,
@@ -474,10 +526,13 @@ def find_periodic_gait(
     guess = base.touchdown if guess is None else guess
     idx = np.array([GAIT_VARIABLES.index(name) for name in free])
     counter = {"n": 0}
-    best: tuple[float, np.ndarray, str] = (
+    # (residual, gait vector, why: nohop | fails | stalled | early, detail, seed label)
+    best: tuple[float, np.ndarray, str, str, str] = (
         math.inf,
         _full(guess, math.nan, base),
+        "nohop",
         "no seed hopped",
+        "guess",
     )
 
     for label, seed in _seeds(base, guess, seeding):
@@ -487,11 +542,15 @@ def find_periodic_gait(
             try:
                 tf0 = _ballistic_guess(base, seed)
             except SimulationFailure as exc:
-                if best[0] == math.inf:
+                if best[0] == math.inf and best[2] == "nohop" and best[3] == "no seed hopped":
+                    where = exc.phase if math.isnan(exc.time) else f"{exc.phase} at t = "
+                    where += "" if math.isnan(exc.time) else f"{exc.time:.4g} s"
                     best = (
                         math.inf,
                         _full(seed, math.nan, base),
-                        f"{label}: {exc.kind} in {exc.phase} at t = {exc.time:.4g} s",
+                        "nohop",
+                        f"{exc.kind} in {where}: {exc.message}",
+                        label,
                     )
                 continue
         x_full0 = _full(seed, tf0, base)
@@ -511,18 +570,18 @@ def find_periodic_gait(
             res, info = plan_end_residual(solved, td, tf)
         except SimulationFailure as exc:
             if best[0] == math.inf:
-                best = (math.inf, x_best, f"{label}: stopped on a state that fails ({exc.kind})")
+                best = (math.inf, x_best, "fails", f"{exc.kind}: {exc.message}", label)
             continue
         norm = float(np.linalg.norm(res))
         if constraint is not None:  # the family's parameter must hold as well
             norm = max(norm, abs(gait_quantity(constraint[0], info) - constraint[1]))
         if norm < best[0]:
-            best = (norm, x_best, f"{label}: {raw.message}")
+            best = (norm, x_best, "stalled", _solver_stop(raw), label)
         if norm <= tol:
             counter["n"] += 1
             early = _early_touchdown(solved, td, tf)
             if early is not None:  # periodic on paper, but the foot hits the ground mid-flight
-                best = (norm, x_best, f"{label}: {early}")
+                best = (norm, x_best, *early, label)
                 continue
             return PeriodicGait(
                 problem=replace(solved, touchdown=td, target=None, flight_time=tf),
@@ -536,11 +595,7 @@ def find_periodic_gait(
                 seed=label,
             )
     raise GaitSolveFailure(
-        f"no periodic gait to {tol:g}: best eq. 11 residual {best[0]:.3e} ({best[2]}) after "
-        f"{counter['n']} hop evaluations",
-        best[1],
-        best[0],
-        counter["n"],
+        _failure_message(best, tol, counter["n"]), best[1], best[0], counter["n"]
     )
 
 

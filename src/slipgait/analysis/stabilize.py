@@ -38,7 +38,7 @@ from slipgait.engines import get_engine
 from slipgait.errors import ConfigError, SimulationFailure
 from slipgait.hybrid.engine import problem_at
 from slipgait.hybrid.problem import TouchdownState
-from slipgait.models.layout import FLIGHT, stance_layout
+from slipgait.models.layout import FLIGHT, stance_layout, state_labels, touchdown_layout
 from slipgait.schema import one_of, option, validate, within
 
 __all__ = [
@@ -225,12 +225,14 @@ def controlled(
     raw = solve_equations(fixed_point, z0, max_iterations=60, size=2 * n)
     err = float(np.linalg.norm(fixed_point(raw.x)))
     if err > 1e-9:
+        inputs = inputs_of(raw.x)
         raise GaitSolveFailure(
             f"no periodic gait with a {landing:g} m/s landing: the fixed point of the hop-to-hop "
             f"map has residual {err:.2e}",
-            raw.x,
+            np.concatenate((raw.x[: 2 * n], [inputs["landing_vx"], inputs["rest_length"]])),
             err,
             int(raw.nfev),
+            state_labels(touchdown_layout(n)) + (("landing_vx", "m/s"), ("rest_length", "1")),
         )
     c = ControlledGait(gait, raw.x[: 2 * n], x_star, inputs_of(raw.x))
     _, loss = controlled_map(c, c.nominal, np.zeros(0), ())

@@ -105,6 +105,7 @@ class MethodFailure(SimulationFailure):
             cause.time,
             f"{METHOD_LABELS[method]}: {cause.message}",
             cause.state,
+            cause.labels,
         )
 
 

@@ -583,6 +583,7 @@ def stance_inverse_kinematics(
             0.0,
             f"the CoM is out of reach of the legs (cos(q1 - q2) = {cosd[i]:.6g}, sample {i})",
             np.concatenate((c[i], qu[i])),
+            (("com_x", "m"), ("com_y", "m"), *((f"theta{j + 3}", "rad") for j in range(n - 2))),
         )
     d = np.sign(branch) * np.arccos(cosd)
     q1 = np.arctan2(p[:, 0], p[:, 1]) + np.arctan2(w2 * np.sin(d), w1 + w2 * np.cos(d))
@@ -827,8 +828,10 @@ def design_stance(
     )
     if raw.status != 0:
         raise SimulationFailure(
-            "torso_integration_failed", "stance", float(raw.t[-1]), raw.message, raw.y[:, -1]
-        )
+            "torso_integration_failed", "stance", float(raw.t[-1]),
+            "the torso's resolved rate could not be integrated (its step underflowed)",
+            raw.y[:, -1], (("theta3", "rad"),),
+        )  # fmt: skip
     return KajitaStance(chain, horizontal, float(momentum), float(branch), float(torso0), raw)
 
 

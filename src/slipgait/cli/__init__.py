@@ -6,11 +6,18 @@ Exit statuses (documented in ``slipgait --help`` and the README):
 * 2 bad input (config file, option values): one line ``slipgait: error: FIELD: REASON``;
 * 3 the simulation (or solver) failed: one line saying what happened, where and when;
 * 130 interrupted (Ctrl-C); outputs already in place are left as they were.
+
+An error is the only line a failing command prints on stderr: numpy's and scipy's
+RuntimeWarnings (overflow or an invalid value on a solver's trial point, which the solver
+rejects) are not shown; what failed is said by the error itself.  The same holds in worker
+processes (``PYTHONWARNINGS``).
 """
 
 from __future__ import annotations
 
+import os
 import sys
+import warnings
 
 EXIT_OK = 0
 EXIT_USAGE = 2
@@ -70,6 +77,12 @@ def main(argv: list[str] | None = None) -> int:
     from slipgait.runtime import install_interrupt_handler, interrupted
 
     install_interrupt_handler()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # module docstring
+        return _main(argv, interrupted)
+
+
+def _main(argv, interrupted) -> int:
     try:
         from slipgait.errors import ConfigError, SimulationFailure
 
@@ -103,9 +116,12 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def run() -> None:  # console script
-    from slipgait.runtime import install_interrupt_handler
+    from slipgait.runtime import announce_compiles, install_interrupt_handler
 
     install_interrupt_handler()  # first thing: Ctrl-C during the imports below is exit 130
+    announce_compiles()  # a line on stderr when the kernels are compiled (first run)
+    # worker processes that do not fork (a spawned pool, dask) read their filters from here
+    os.environ.setdefault("PYTHONWARNINGS", "ignore::RuntimeWarning")
     status = main()
     if status == EXIT_INTERRUPTED:
         # an interrupt that compiled code swallowed can surface again while the interpreter
@@ -115,7 +131,5 @@ def run() -> None:  # console script
                 stream.flush()
             except (OSError, ValueError):
                 pass
-        import os
-
         os._exit(EXIT_INTERRUPTED)
     sys.exit(status)

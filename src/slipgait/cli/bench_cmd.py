@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 
 def register(sub) -> None:
@@ -27,6 +28,9 @@ def register(sub) -> None:
     )
     p.add_argument("--quick", action="store_true", help="fewer repeats (noisier)")
     p.add_argument(
+        "--quiet", action="store_true", help="no progress lines on stderr (one per measurement)"
+    )
+    p.add_argument(
         "--hop-command",
         action="store_true",
         help="also time `slipgait hop` end to end (figures included) as slipgait_hop_s",
@@ -37,6 +41,14 @@ def register(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     from slipgait.jobs.bench import measure
 
-    result = measure(args.engine, quick=args.quick, hop_command=args.hop_command)
+    def progress(line: str) -> None:
+        print(f"slipgait bench: {line}", file=sys.stderr, flush=True)
+
+    result = measure(
+        args.engine,
+        quick=args.quick,
+        hop_command=args.hop_command,
+        progress=None if args.quiet else progress,
+    )
     print(json.dumps(result, indent=2))
     return 0

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from slipgait.cli.common import add_config_options
 from slipgait.io.config import load_config
@@ -52,9 +51,11 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from slipgait.io.output import atomic_file
-    from slipgait.validation.mjcf import ContactParameters, chain_to_mjcf
+    from slipgait.io.output import atomic_file, check_output_file
+    from slipgait.validation.mjcf import MJCF_SIGNATURE, ContactParameters, chain_to_mjcf
 
+    # an existing file is replaced only if slipgait wrote it (it starts with the signature)
+    out = check_output_file(args.out, "--out", signature=MJCF_SIGNATURE)
     config = load_config(args.config, args.set)
     problem = config.problem
     td = problem.touchdown
@@ -64,10 +65,9 @@ def run(args: argparse.Namespace) -> int:
         contact=ContactParameters(friction=args.friction),
         keyframe=(td.q, td.dq),
     )
-    out = Path(args.out)
     with atomic_file(out) as fh:
         fh.write(xml)
-    message = f"wrote {out} ({args.foot} foot, {problem.chain.n} links)"
+    message = f"wrote {args.out} ({args.foot} foot, {problem.chain.n} links)"
     try:
         import mujoco  # noqa: F401
     except ImportError:

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
-import sys
 from pathlib import Path
 
 from slipgait.cli.common import add_config_options
@@ -204,26 +202,61 @@ def run_library_cmd(args: argparse.Namespace) -> int:
     return 0
 
 
+def optimize_table(result: dict) -> str:
+    """The result of ``gait optimize`` as a short table: the default gait and the optimum side
+    by side, the constraints at the optimum (value, limit, binding or violated)."""
+    ref, opt = result["reference"], result["optimum"]
+    unit = result["objective_unit"]
+    name = "peak |tau|" if result["objective"] == "peak-torque" else "positive work per hop"
+    taus = sorted(k for k in ref if k.startswith("peak_abs_tau_") and k.endswith("_Nm"))
+    rows = [(f"{name} ({unit}, objective)", ref["objective_value"], opt["objective_value"])]
+    rows += [(f"peak |tau_{k[len('peak_abs_tau_') : -3]}| (N m)", ref[k], opt[k]) for k in taus]
+    rows += [
+        ("positive work per hop (J)", ref["positive_work_J"], opt["positive_work_J"]),
+        ("required friction", ref["required_friction_coefficient"],
+         opt["required_friction_coefficient"]),
+        ("cycle time (s)", ref["cycle_time_s"], opt["cycle_time_s"]),
+        ("forward speed (m/s)", ref["forward_speed_m_s"], opt["forward_speed_m_s"]),
+        ("flight time (s)", ref["flight_time_s"], opt["flight_time_s"]),
+        ("theta3 at touchdown (rad)", ref["touchdown_state"]["theta_rad"][-1],
+         opt["touchdown_state"]["theta_rad"][-1]),
+        ("largest |multiplier|", ref["max_abs_multiplier"], opt["max_abs_multiplier"]),
+    ]  # fmt: skip
+    width = max(len(r[0]) for r in rows)
+    lines = [f"{'':{width}}  {'default gait':>12}  {'optimum':>12}"]
+    lines += [f"{label:{width}}  {a:12.4g}  {b:12.4g}" for label, a, b in rows]
+    lines.append(f"reduction of the objective: {100 * result['reduction']:.1f} %")
+    for c in result["constraints_at_optimum"].values():
+        u = f" {c['unit']}" if c["unit"] else ""
+        op = "<=" if c["sense"] == "max" else ">="
+        state = "violated" if not c["feasible"] else ("binding" if c["binding"] else "slack")
+        lines.append(
+            f"constraint {c['label']} {op} {c['limit']:g}{u}: {c['value']:.4g}{u} ({state})"
+        )
+    return "\n".join(lines)
+
+
 def run_optimize_cmd(args: argparse.Namespace) -> int:
+    from slipgait.analysis.optimize import InfeasibleOptimum
     from slipgait.cluster import executor_from_args
     from slipgait.jobs.gait import run_optimize_job
 
     config = load_config(args.config, args.set)
-    with executor_from_args(args) as executor:
-        result = run_optimize_job(
-            config.problem,
-            Path(args.out),
-            executor=executor,
-            objective=args.objective,
-            friction_limit=args.friction_limit,
-            torque_limit=args.torque_limit,
-            free=config.gait.free,
-            max_iterations=args.max_iterations,
-        )
-    json.dump(
-        {k: result[k] for k in ("objective", "reference", "optimum", "reduction")},
-        sys.stdout,
-        indent=2,
-    )
-    print()
+    try:
+        with executor_from_args(args) as executor:
+            result = run_optimize_job(
+                config.problem,
+                Path(args.out),
+                executor=executor,
+                objective=args.objective,
+                friction_limit=args.friction_limit,
+                torque_limit=args.torque_limit,
+                free=config.gait.free,
+                max_iterations=args.max_iterations,
+            )
+    except InfeasibleOptimum as exc:  # the table of the best gait found, then exit 3
+        print(optimize_table(exc.result))
+        raise
+    print(optimize_table(result))
+    print(f"wrote {args.out}/optimum.json")
     return 0

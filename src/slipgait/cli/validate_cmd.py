@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -84,6 +85,7 @@ def run(args: argparse.Namespace) -> int:
         settings=_settings(args),
         gait_path=args.gait,
         figures=not args.no_figures,
+        progress=lambda line: print(f"slipgait validate: {line}...", file=sys.stderr, flush=True),
     )
     s = summary
     fail = s["failure"]

@@ -212,6 +212,7 @@ def reference_gait(study: Study) -> dict:
             exc.time,
             f"no reference gait for the study: {exc.message}",
             exc.state,
+            exc.labels,
         ) from None
     x = gait_vector(gait.problem).tolist()
     return {"gait": dict(zip(GAIT_VARIABLES, x, strict=True)), "metrics": metrics}

@@ -67,7 +67,14 @@ import numpy as np
 
 from slipgait.analysis.periodic import GAIT_VARIABLES
 from slipgait.errors import ConfigError
-from slipgait.io.config import Config, config_from_dict, config_to_toml, default_config, load_config
+from slipgait.io.config import (
+    Config,
+    config_from_dict,
+    config_to_toml,
+    default_config,
+    load_config,
+    read_input_text,
+)
 
 __all__ = [
     "DESIGNS",
@@ -464,20 +471,13 @@ def _base_config(data: Mapping, head: Mapping, base_dir: Path | None) -> Config:
 def load_study(path: str | Path) -> Study:
     """Read and validate a study file; ConfigError (``--study`` or the field) if it is bad."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError("--study", f"file not found: {path}") from None
-    except IsADirectoryError:
-        raise ConfigError("--study", f"{path} is a directory") from None
-    except OSError as exc:
-        raise ConfigError("--study", f"cannot read {path}: {exc.strerror}") from None
-    except UnicodeDecodeError:
-        raise ConfigError("--study", f"{path} is not UTF-8 text") from None
+    text = read_input_text(path, "--study")  # a pipe, /dev/zero, a huge file: exit 2
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError("--study", f"malformed TOML in {path}: {exc}") from None
+    except RecursionError:
+        raise ConfigError("--study", f"{path} nests tables or arrays too deeply") from None
     return study_from_dict(data, path.parent, text)
 
 

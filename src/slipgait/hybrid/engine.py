@@ -38,7 +38,13 @@ from slipgait.errors import ConfigError, SimulationFailure
 from slipgait.hybrid.guards import GS_PLAN_END, GS_STANCE, GS_TOUCHDOWN, GUARD_SETS
 from slipgait.hybrid.problem import HopProblem, SimulationOptions, TouchdownState
 from slipgait.hybrid.results import HopResult, PhaseResult
-from slipgait.models.layout import FLIGHT, METRICS, stance_layout
+from slipgait.models.layout import (
+    FLIGHT,
+    METRICS,
+    stance_layout,
+    state_labels,
+    touchdown_layout,
+)
 from slipgait.slip.model import Slip
 
 __all__ = [
@@ -63,6 +69,17 @@ dense output) so that the guard starts strictly positive."""
 
 
 # ============================================================================== failures
+def phase_labels(phase: str, size: int) -> tuple[tuple[str, str], ...]:
+    """``(name, unit)`` of the entries of a ``phase`` state of ``size`` entries: the stance
+    layout (q, dq, r, phi, dr, dphi), the flight layout (q_top, dq_top, foot, foot_v) or the
+    touchdown state (q, dq)."""
+    if phase == "stance":
+        return state_labels(stance_layout((size - 4) // 2))
+    if phase == "flight" and size == FLIGHT.size:
+        return state_labels(FLIGHT)
+    return state_labels(touchdown_layout(size // 2))
+
+
 def raise_failure(raw, guard_set: int, t0: float, limit: tuple[str, str]) -> None:
     """Raise the SimulationFailure of a phase that did not end on its own event: the first
     failure guard that fired (kind and message from the guard table), a solver failure, or
@@ -71,12 +88,19 @@ def raise_failure(raw, guard_set: int, t0: float, limit: tuple[str, str]) -> Non
     for guard, times, states in zip(gs.guards, raw.t_events, raw.y_events, strict=True):
         if not guard.failure or len(times) == 0:
             continue
-        raise SimulationFailure(guard.name, gs.phase, t0 + times[0], guard.message, states[0])
+        raise SimulationFailure(
+            guard.name, gs.phase, t0 + times[0], guard.message, states[0],
+            phase_labels(gs.phase, len(states[0])),
+        )  # fmt: skip
+    labels = phase_labels(gs.phase, raw.y.shape[0])
     if raw.status == -1:
         raise SimulationFailure(
-            "integration_failed", gs.phase, t0 + raw.t[-1], raw.message, raw.y[:, -1]
-        )
-    raise SimulationFailure(limit[0], gs.phase, t0 + raw.t[-1], limit[1], raw.y[:, -1])
+            "integration_failed", gs.phase, t0 + raw.t[-1],
+            "the integrator could not continue: its step fell below the spacing of floating-"
+            "point numbers (the dynamics is stiff or singular there)",
+            raw.y[:, -1], labels,
+        )  # fmt: skip
+    raise SimulationFailure(limit[0], gs.phase, t0 + raw.t[-1], limit[1], raw.y[:, -1], labels)
 
 
 def no_flight(t0: float, q, dq) -> SimulationFailure:
@@ -88,6 +112,7 @@ def no_flight(t0: float, q, dq) -> SimulationFailure:
         t0,
         "the ballistic CoM never comes down to its height in the touchdown posture",
         np.concatenate((q, dq)),
+        state_labels(touchdown_layout(len(q))),
     )
 
 
@@ -102,6 +127,26 @@ def _check_touchdown_conditioning(rc0: float, opt: SimulationOptions, t0: float,
             f"the decoupling matrix of eq. 31 is near-singular at touchdown "
             f"(sigma_min/sigma_max = {rc0:.3g} < {opt.singular_tolerance:.3g})",
             state,
+            phase_labels("stance", len(state)),
+        )
+
+
+def _check_touchdown_rates(dq, opt: SimulationOptions, t0: float, state) -> None:
+    """Raise joint_rate_at_touchdown when a joint rate already exceeds ``max_joint_rate`` as
+    the stance starts (the zero_dynamics_diverged guard, max_joint_rate - max |q_i'|, watches
+    for a downward crossing, which a stance that starts above the limit never makes)."""
+    rates = np.abs(np.asarray(dq, dtype=float))
+    i = int(np.argmax(rates))
+    if rates[i] > opt.max_joint_rate:
+        raise SimulationFailure(
+            "joint_rate_at_touchdown",
+            "stance",
+            t0,
+            f"|dtheta{i + 1}| = {rates[i]:.4g} rad/s at touchdown already exceeds "
+            f"simulation.max_joint_rate = {opt.max_joint_rate:g} rad/s (raise the limit or "
+            "lower the touchdown rates)",
+            state,
+            phase_labels("stance", len(state)),
         )
 
 
@@ -114,8 +159,9 @@ def problem_at(
         return replace(base, touchdown=td, target=target, flight_time=flight_time)
     except ConfigError as exc:
         raise SimulationFailure(
-            "invalid_touchdown", "touchdown", 0.0, str(exc), np.concatenate((td.theta, td.dtheta))
-        ) from None
+            "invalid_touchdown", "touchdown", 0.0, str(exc), np.concatenate((td.theta, td.dtheta)),
+            state_labels(touchdown_layout(len(td.theta))),
+        ) from None  # fmt: skip
 
 
 def with_offsets(base: HopProblem, offsets) -> HopProblem:
@@ -294,6 +340,7 @@ class Engine(ABC):
         slip = Slip.linear(ch.total_mass, r0, problem.stiffness_per_mass, ch.gravity)
         ctl = self.stance_model(problem, slip)
         y0 = np.concatenate((q0, dq0, s0))
+        _check_touchdown_rates(dq0, opt, t0, y0)
         _check_touchdown_conditioning(ctl.conditioning(q0), opt, t0, y0)
         raw = self.integrate(problem, ctl, GS_STANCE, 0.0, y0, opt.max_stance_time)
         if raw.status != 1 or len(raw.t_events[GUARD_SETS[GS_STANCE].index("takeoff")]) == 0:
@@ -348,6 +395,7 @@ class Engine(ABC):
                 f"the flight plan accelerates the foot into the ground "
                 f"(y_f'' = {af0[1]:.4g} m/s^2)",
                 y0,
+                state_labels(FLIGHT),
             )
         if until == "plan_end":
             raw = self.integrate(problem, dyn, GS_PLAN_END, 0.0, y0, plan.duration)
@@ -418,6 +466,7 @@ class Engine(ABC):
             f"no flight plan lands the foot at ({v[0]:g}, {v[1]:g}) m/s (miss "
             f"{np.max(np.abs(f)):.2g} m, m/s)",
             np.concatenate((q, dq)),
+            state_labels(touchdown_layout(len(q))),
         )
 
     def _flight_to_touchdown(self, problem: HopProblem, dyn, y0: np.ndarray, t0: float):

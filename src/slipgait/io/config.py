@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import stat
 import tomllib
 from dataclasses import dataclass, field, replace
@@ -82,6 +83,7 @@ __all__ = [
     "load_config",
     "config_from_dict",
     "apply_override",
+    "read_input_text",
 ]
 
 DEFAULT_TOUCHDOWN = TouchdownState.default()
@@ -430,9 +432,29 @@ def _link(entry: Any, where: str, default: Link | None, name: str) -> Link:
         raise ConfigError(f"{where}.{exc.field}", exc.reason) from None
 
 
+LINK_NAME = re.compile(r"[A-Za-z0-9_]{1,64}")
+"""A link's name: letters, digits and underscores, at most 64 (it names the link in every
+output, and a body of the MJCF model, where a quote, ``<`` or ``-->`` would break the XML)."""
+
+
+def _check_names(links: tuple[Link, ...], where: list[str]) -> tuple[Link, ...]:
+    seen: dict[str, str] = {}
+    for lk, at in zip(links, where, strict=True):
+        if not LINK_NAME.fullmatch(lk.name):
+            raise ConfigError(
+                f"{at}.name",
+                f"must be 1-64 letters, digits or underscores, got {lk.name[:80]!r}",
+            )
+        if lk.name in seen:
+            raise ConfigError(f"{at}.name", f"{lk.name!r} is also the name of {seen[lk.name]}")
+        seen[lk.name] = at
+    return links
+
+
 def _links(raw: Any, paper: PlanarChain) -> tuple[Link, ...]:
     """The robot's links: the paper's, replaced in order by ``[[links]]`` tables (missing fields
-    from the paper's link at that position) or overridden by name by ``[links.NAME]``."""
+    from the paper's link at that position) or overridden by name by ``[links.NAME]``; names
+    as :data:`LINK_NAME`, distinct."""
     if raw is None:
         return paper.links
     if isinstance(raw, dict):  # [links.NAME] overrides of the paper's links
@@ -442,9 +464,12 @@ def _links(raw: Any, paper: PlanarChain) -> tuple[Link, ...]:
                 raise ConfigError(
                     f"links.{name}", f"no link named {name!r} (links: {', '.join(names)})"
                 )
-        return tuple(
-            _link(raw[lk.name], f"links.{lk.name}", lk, lk.name) if lk.name in raw else lk
-            for lk in paper.links
+        return _check_names(
+            tuple(
+                _link(raw[lk.name], f"links.{lk.name}", lk, lk.name) if lk.name in raw else lk
+                for lk in paper.links
+            ),
+            [f"links.{lk.name}" for lk in paper.links],
         )
     if not isinstance(raw, list) or not raw:
         raise ConfigError("links", "expected an array of tables [[links]] or [links.NAME] tables")
@@ -452,7 +477,7 @@ def _links(raw: Any, paper: PlanarChain) -> tuple[Link, ...]:
     for i, entry in enumerate(raw):
         default = paper.links[i] if i < paper.n else None
         out.append(_link(entry, f"links[{i}]", default, f"link{i + 1}"))
-    return tuple(out)
+    return _check_names(tuple(out), [f"links[{i}]" for i in range(len(out))])
 
 
 def _vector(field_name: str, values: list, n: int) -> tuple[float, ...]:
@@ -576,31 +601,47 @@ def read_config_data(path: str | Path | None, overrides: list[str] | None = None
     return data
 
 
-def _read_toml(path: str | Path) -> dict:
+def read_input_text(path: str | Path, field: str, max_bytes: int = MAX_CONFIG_BYTES) -> str:
+    """The UTF-8 text of the input file ``path`` (a configuration, a gait.json, a study).
+
+    ConfigError naming ``field`` for an empty name, a missing file, a directory, anything but a
+    regular file (a pipe or a device such as /dev/zero: reading it may never end, or never stop
+    growing), a file over ``max_bytes``, and text that is not UTF-8.
+    """
     text_path = os.fspath(path)
     if not text_path.strip():
-        raise ConfigError("--config", "empty path: name a configuration file")
+        raise ConfigError(field, "empty path: name a file")
+    if "\0" in text_path:
+        raise ConfigError(field, "the path contains a NUL character")
     path = Path(text_path)
     try:
         st = path.stat()
     except FileNotFoundError:
-        raise ConfigError("--config", f"file not found: {path}") from None
+        raise ConfigError(field, f"file not found: {path}") from None
     except OSError as exc:
-        raise ConfigError("--config", f"cannot read {path}: {exc.strerror}") from None
+        raise ConfigError(field, f"cannot read {path}: {exc.strerror}") from None
     if stat.S_ISDIR(st.st_mode):
-        raise ConfigError("--config", f"{path} is a directory, not a configuration file")
+        raise ConfigError(field, f"{path} is a directory, not a file")
     if not stat.S_ISREG(st.st_mode):  # a pipe or a device: reading it may never end
-        raise ConfigError("--config", f"{path} is not a regular file")
-    if st.st_size > MAX_CONFIG_BYTES:
-        raise ConfigError(
-            "--config", f"{path} is {st.st_size} bytes (at most {MAX_CONFIG_BYTES} bytes)"
-        )
+        raise ConfigError(field, f"{path} is not a regular file")
+    if st.st_size > max_bytes:
+        raise ConfigError(field, f"{path} is {st.st_size} bytes (at most {max_bytes} bytes)")
     try:
-        text = path.read_text(encoding="utf-8")
+        with open(path, "rb") as fh:
+            data = fh.read(max_bytes + 1)  # a file that grows while it is read stops here
     except OSError as exc:
-        raise ConfigError("--config", f"cannot read {path}: {exc.strerror}") from None
+        raise ConfigError(field, f"cannot read {path}: {exc.strerror}") from None
+    if len(data) > max_bytes:
+        raise ConfigError(field, f"{path} is over {max_bytes} bytes")
+    try:
+        return data.decode("utf-8")
     except UnicodeDecodeError:
-        raise ConfigError("--config", f"{path} is not UTF-8 text") from None
+        raise ConfigError(field, f"{path} is not UTF-8 text") from None
+
+
+def _read_toml(path: str | Path) -> dict:
+    text = read_input_text(path, "--config")
+    path = Path(path)
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -49,6 +49,7 @@ __all__ = [
     "atomic_directory",
     "atomic_file",
     "check_output_directory",
+    "check_output_file",
     "recover_output_directory",
     "write_csv",
     "write_json",
@@ -62,6 +63,11 @@ _COMPLETE = ".complete"
 _MAX_NAME = 200
 """Longest output directory name: the temporary names add about 30 characters to it and most
 file systems allow 255 bytes per name."""
+_NAME_MAX = 255
+"""Bytes per path component that (almost) every file system allows."""
+_PATH_MAX = 4000
+"""Bytes of a whole path: Linux's PATH_MAX is 4096, and the temporary names and the files
+inside an output directory add to it."""
 
 
 def _umask() -> int:
@@ -95,6 +101,89 @@ def _owner_pid(name: str, prefix: str) -> int | None:
     return int(pid) if sep and pid.isdigit() else None
 
 
+def _resolved(text: str, field: str) -> Path:
+    """``text`` as an absolute path (the parent's symbolic links resolved), its components and
+    its length checked before any system call sees it (ENAMETOOLONG is an error message, not a
+    traceback)."""
+    if not text.strip():
+        raise ConfigError(field, "empty path: name an output")
+    if "\0" in text:
+        raise ConfigError(field, "the path contains a NUL character")
+    try:
+        path = Path(text).expanduser()
+    except RuntimeError as exc:  # ~user that does not exist
+        raise ConfigError(field, f"cannot resolve {text!r}: {exc}") from None
+    for part in path.parts:
+        size = len(os.fsencode(part))
+        if size > _NAME_MAX:
+            raise ConfigError(
+                field, f"a component of the path is {size} bytes long (at most {_NAME_MAX})"
+            )
+    try:
+        if path.name in ("", ".", ".."):
+            path = path.resolve()
+        else:
+            path = path.parent.resolve() / path.name
+    except (OSError, RuntimeError) as exc:
+        raise ConfigError(field, f"cannot resolve {text!r}: {exc}") from None
+    size = len(os.fsencode(str(path)))
+    if size > _PATH_MAX:
+        raise ConfigError(field, f"the path is {size} bytes long (at most {_PATH_MAX})")
+    return path
+
+
+def _writable_parent(path: Path, field: str) -> None:
+    """The nearest existing ancestor of ``path`` is a directory this process may write."""
+    probe = path.parent
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir():
+        raise ConfigError(field, f"{probe} is not a directory")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise ConfigError(field, f"{probe} is not writable")
+
+
+def check_output_file(
+    dest: str | os.PathLike, field: str = "--out", signature: str | None = None
+) -> Path:
+    """Validate ``dest`` as a file slipgait may create or replace (:func:`atomic_file`).
+
+    Returns the absolute path.  Raises :class:`~slipgait.errors.ConfigError` naming ``field``
+    when ``dest`` is empty, the root or an existing directory, device, pipe or symbolic link,
+    has a parent that is not a directory or cannot be written, has a component longer than 255
+    bytes, or, with ``signature``, is an existing file that does not start with it (a file
+    slipgait did not write is never replaced).
+    """
+    text = os.fspath(dest)
+    path = _resolved(text, field)
+    if path.parent == path or path.name in ("", ".", ".."):
+        raise ConfigError(field, f"{text!r} is a directory: name a file")
+    if len(os.fsencode(path.name)) > _MAX_NAME:
+        raise ConfigError(field, f"the file name is longer than {_MAX_NAME} bytes")
+    try:
+        if path.is_symlink():
+            raise ConfigError(field, f"{path} is a symbolic link: give the file itself")
+        if path.exists():
+            mode = path.stat().st_mode
+            if stat.S_ISDIR(mode):
+                raise ConfigError(field, f"{path} is a directory: name a file")
+            if not stat.S_ISREG(mode):
+                raise ConfigError(field, f"{path} is a device, pipe or socket: refusing")
+            if signature is not None:
+                with open(path, "rb") as fh:
+                    head = fh.read(len(signature.encode()))
+                if head != signature.encode():
+                    raise ConfigError(
+                        field,
+                        f"{path} exists and was not written by slipgait: choose another name "
+                        "or remove it",
+                    )
+        _writable_parent(path, field)
+    except OSError as exc:
+        raise ConfigError(field, f"cannot use {path}: {exc.strerror}") from None
+    return path
+
+
 def check_output_directory(dest: str | os.PathLike, field: str = "--out") -> Path:
     """Validate ``dest`` as an output directory slipgait may create or replace.
 
@@ -107,16 +196,7 @@ def check_output_directory(dest: str | os.PathLike, field: str = "--out") -> Pat
     text = os.fspath(dest)
     if not text.strip():
         raise ConfigError(field, "empty path: name an output directory")
-    if "\0" in text:
-        raise ConfigError(field, "the path contains a NUL character")
-    path = Path(text).expanduser()
-    try:
-        if path.name in ("", ".", ".."):
-            path = path.resolve()
-        else:
-            path = path.parent.resolve() / path.name
-    except (OSError, RuntimeError) as exc:
-        raise ConfigError(field, f"cannot resolve {text!r}: {exc}") from None
+    path = _resolved(text, field)
     size = len(os.fsencode(path.name))
     if size > _MAX_NAME:
         raise ConfigError(field, f"the directory name is {size} bytes long (at most {_MAX_NAME})")
@@ -130,6 +210,14 @@ def check_output_directory(dest: str | os.PathLike, field: str = "--out") -> Pat
     with contextlib.suppress(RuntimeError, KeyError, OSError):
         if path == Path.home().resolve():
             raise ConfigError(field, f"{text!r} is the home directory: refusing")
+    try:
+        _check_existing(path, field)
+    except OSError as exc:
+        raise ConfigError(field, f"cannot use {path}: {exc.strerror}") from None
+    return path
+
+
+def _check_existing(path: Path, field: str) -> None:
     if path.is_symlink():
         raise ConfigError(field, f"{path} is a symbolic link: give the directory itself")
     if path.exists():
@@ -147,15 +235,7 @@ def check_output_directory(dest: str | os.PathLike, field: str = "--out") -> Pat
                 f"{path} is a non-empty directory that slipgait did not write (no {MARKER}): "
                 "choose another directory or empty it",
             )
-    parent = path.parent
-    probe = parent
-    while not probe.exists():
-        probe = probe.parent
-    if not probe.is_dir():
-        raise ConfigError(field, f"{probe} is not a directory")
-    if not os.access(probe, os.W_OK | os.X_OK):
-        raise ConfigError(field, f"{probe} is not writable")
-    return path
+    _writable_parent(path, field)
 
 
 def recover_output_directory(dest: Path) -> None:

@@ -133,10 +133,26 @@ def _vector(data: dict, key: str, n: int, path: str) -> tuple[float, ...]:
     return tuple(out)
 
 
+MAX_GAIT_BYTES = 16 << 20
+"""A gait.json larger than 16 MiB is refused (it is a few kB)."""
+
+
+def _read_gait_json(path) -> object:
+    from slipgait.io.config import read_input_text
+
+    text = read_input_text(path, "--gait", MAX_GAIT_BYTES)
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ConfigError("--gait", f"cannot read {path}: {exc}") from None
+    except RecursionError:
+        raise ConfigError("--gait", f"{path} nests objects or arrays too deeply") from None
+
+
 def load_gait_problem(path: str | Path, base: HopProblem) -> HopProblem:
     """``base`` at the gait of a gait.json (touchdown state, flight time, flight profile)."""
     td, tf = load_gait(path, base.chain.n)
-    data = json.loads(Path(path).read_text(encoding="utf-8"))
+    data = _read_gait_json(path)
     prof = data.get("flight_profile")
     problem = base
     if prof is not None:
@@ -160,12 +176,7 @@ def load_gait(path: str | Path, n: int = 3) -> tuple[TouchdownState, float | Non
     Raises ConfigError naming the file and the field for a missing or malformed file.
     """
     path = Path(path)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ConfigError("--gait", f"no such file: {path}") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ConfigError("--gait", f"cannot read {path}: {exc}") from None
+    data = _read_gait_json(path)
     if not isinstance(data, dict) or not isinstance(data.get("touchdown_state"), dict):
         raise ConfigError("--gait", f"{path}: touchdown_state: missing (expected an object)")
     tds = data["touchdown_state"]

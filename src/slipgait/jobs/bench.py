@@ -215,15 +215,26 @@ def _repeats(once_s: float, most: int, budget_s: float) -> int:
     return int(max(1, min(most, budget_s // max(once_s, 1e-9))))
 
 
-def measure(engine: str = "fast", quick: bool = False, hop_command: bool = False) -> dict:
-    """Measure the figures of the module docstring for ``engine``; returns a JSON-ready dict."""
+def measure(
+    engine: str = "fast", quick: bool = False, hop_command: bool = False, progress=None
+) -> dict:
+    """Measure the figures of the module docstring for ``engine``; returns a JSON-ready dict.
+
+    ``progress(line)``, when given, is called before and after each measurement with one line
+    saying what is being measured or what it measured."""
     from slipgait.analysis.periodic import find_periodic_gait
     from slipgait.io.config import default_config
     from slipgait.simulation.hop import simulate_hop
 
+    def say(line: str) -> None:
+        if progress is not None:
+            progress(line)
+
+    say(f"warming up the {engine} engine (compiles the kernels on a first run)")
     t_setup = time.perf_counter()
     get_engine(engine).warm_up()
     warm_s = time.perf_counter() - t_setup
+    say(f"warm-up: {warm_s:.2f} s; timing the default gait solve")
     base = default_config().problem
     base = replace(base, options=replace(base.options, engine=engine))
 
@@ -237,6 +248,7 @@ def measure(engine: str = "fast", quick: bool = False, hop_command: bool = False
         gait = find_periodic_gait(base)
         solve_times.append(time.perf_counter() - t0)
 
+    say(f"gait solve: median {statistics.median(solve_times):.3g} s over {n_solve}; timing one hop")
     # one hop of that gait, flight re-planned as in `slipgait hop`
     problem = replace(gait.problem, flight_time=None)
     t0 = time.perf_counter()
@@ -244,14 +256,21 @@ def measure(engine: str = "fast", quick: bool = False, hop_command: bool = False
     n_hop = _repeats(time.perf_counter() - t0, 50 if quick else 300, budget_s=2.0)
     hop_time, hop_all = _median_time(lambda: simulate_hop(problem), n_hop)
 
+    say(f"one hop: median {1e3 * hop_time:.3g} ms over {n_hop}; timing MuJoCo")
     # MuJoCo, the passive pinned chain for the hop's cycle time
     q, dq = problem.touchdown.q, problem.touchdown.dq
     mj = _mujoco_passive(problem.chain, q, dq, hop.cycle_time, 30 if quick else 200)
+    say(f"MuJoCo, the passive chain: median {1e3 * mj['median']:.3g} ms; timing the batch")
 
     gait_x = np.r_[q, dq]
     n_batch = _repeats(hop_time, 2000 if quick else 8000, budget_s=4.0 if quick else 10.0)
     batch = _batch(base, gait_x, gait.flight_time, engine, max(n_batch, 16))
+    say(
+        f"batch: {batch['batch_hops_per_s']:.4g} hops/s over {batch['workers']} processes; "
+        "timing the cold start (fresh processes)"
+    )
     cold = _cold_start(engine, repeats=2 if quick else 3, warm=1 if quick else 2)
+    say(f"cold start: median {cold['median']:.3g} s")
 
     out = {
         "engine": engine,
@@ -300,6 +319,7 @@ def measure(engine: str = "fast", quick: bool = False, hop_command: bool = False
             cfg = os.path.join(tmp, "engine.toml")
             with open(cfg, "w") as fh:
                 fh.write(f'[simulation]\nengine = "{engine}"\n')
+            say("timing `slipgait hop` end to end")
             start = time.perf_counter()
             subprocess.run(
                 [sys.executable, "-m", "slipgait", "hop", "--config", cfg, "--out",
@@ -307,4 +327,5 @@ def measure(engine: str = "fast", quick: bool = False, hop_command: bool = False
                 capture_output=True, check=True,
             )  # fmt: skip
             out["slipgait_hop_s"] = time.perf_counter() - start
+            say(f"slipgait hop: {out['slipgait_hop_s']:.3g} s")
     return out

@@ -61,11 +61,16 @@ def run_sweep_job(
 
 def run_optimize_job(base: HopProblem, out_dir: Path, executor: Executor | None = None, **kw):
     """Optimize the gait of ``base`` (:func:`slipgait.analysis.optimize.optimize_gait` with
-    ``kw``) and write ``out_dir/optimum.json``; returns the result."""
-    from slipgait.analysis.optimize import optimize_gait
+    ``kw``) and write ``out_dir/optimum.json``; returns the result.
+
+    Raises :class:`~slipgait.analysis.optimize.InfeasibleOptimum` (exit 3, its ``result``
+    written first) when no gait found meets the constraints."""
+    from slipgait.analysis.optimize import InfeasibleOptimum, optimize_gait
 
     check_output_directory(out_dir)
     result = optimize_gait(base, executor=executor, **kw)
     with atomic_directory(out_dir, {"command": "gait optimize"}) as tmp:
         write_json(tmp / "optimum.json", result)
+    if not result["feasible"]:
+        raise InfeasibleOptimum(result, f"; the best gait found is in {out_dir}/optimum.json")
     return result

@@ -233,7 +233,20 @@ DRIFT_WARNING = 1e-3
 of the gait warns that it drifts off (the open-loop gaits are unstable: multipliers > 1)."""
 
 
-def _warnings(gait, touchdowns, perturb) -> list[str]:
+LEAN_WARNING = 0.4
+"""rad: a solved gait whose torso leans more than this from the vertical at touchdown warns
+(the paper's gaits lean a few hundredths of a radian; a robot change can make the solver find
+one leaning 0.5 rad or more)."""
+GUESS_WARNING = (0.2, 5.0)
+"""(rad, rad/s): a gait solved from the configured touchdown state whose angles (rates) end up
+further than this from it (largest difference) warns that it is not the gait near the guess."""
+
+
+def _warnings(gait, touchdowns, perturb, speed=None, guess=None) -> list[str]:
+    """Warnings about a run: drift off the gait, and a solved gait that moves backward, leans
+    its torso beyond LEAN_WARNING or lands far from the guess (GUESS_WARNING), each with how to
+    constrain it.  ``speed``: m/s of the run (summary); ``guess``: the configured touchdown
+    state when the gait was solved from it."""
     out = []
     if gait is not None and not perturb:
         dev = float(np.linalg.norm(touchdowns[-1] - touchdowns[0]))
@@ -243,13 +256,33 @@ def _warnings(gait, touchdowns, perturb) -> list[str]:
                 f"(rad, rad/s) from the gait after {len(touchdowns) - 1} hops (the gait is "
                 "open-loop unstable; fewer hops, or hop-to-hop feedback)"
             )
-    if (
-        gait is not None
-        and gait.metrics is not None
-        and gait.metrics["speed"] < 0
-        and (gait.request is None or gait.request.speed is None or gait.request.speed >= 0)
-    ):
-        out.append("the solved gait moves backward (-x): ask for a speed to fix the direction")
+    if gait is None:
+        return out
+    if gait.metrics is not None:
+        speed = gait.metrics["speed"]
+    asked = gait.request is not None and gait.request.speed is not None
+    if speed is not None and speed < 0 and not (asked and gait.request.speed < 0):
+        out.append(
+            f"the solved gait moves backward (-x) at {speed:.3g} m/s: ask for a speed to fix the "
+            "direction (--speed V with V > 0)"
+        )
+    lean = float(gait.touchdown.theta[-1])
+    if abs(lean) > LEAN_WARNING:
+        out.append(
+            f"the solved gait leans the torso {lean:.3g} rad at touchdown (beyond "
+            f"{LEAN_WARNING:g} rad): hold the torso angle (drop theta3 from [gait] free and set "
+            "it in [touchdown] theta) or ask for a speed (--speed)"
+        )
+    if guess is not None and gait.request is None:
+        d_angle = float(np.max(np.abs(np.subtract(gait.touchdown.theta, guess.theta))))
+        d_rate = float(np.max(np.abs(np.subtract(gait.touchdown.dtheta, guess.dtheta))))
+        if d_angle > GUESS_WARNING[0] or d_rate > GUESS_WARNING[1]:
+            out.append(
+                f"the solved gait is far from the configured touchdown state (angles differ by "
+                f"up to {d_angle:.3g} rad, rates by {d_rate:.3g} rad/s; solver seed: "
+                f"{gait.seed}): it is not the gait near the guess; hold more variables ([gait] "
+                "free) or start from a nearer touchdown state"
+            )
     return out
 
 
@@ -299,6 +332,44 @@ def _perturbation_study(gait, hops, x_star, start, n_hops):
     return dev_sim, dev_map
 
 
+MAX_TRAJECTORY_ROWS = 5_000_000
+"""Most trajectory.csv rows a run may need at worst (about 2 GB of samples in memory, 5 GB of
+CSV): every row is sampled in memory before it is written."""
+MAX_INTEGRATOR_STEPS = 2_000_000
+"""Most integrator steps over the hops a run keeps, at worst (each keeps its dense output,
+about 100 numbers per step: 1.6 GB)."""
+
+
+def check_work(config: Config, hops: int) -> None:
+    """Refuse, before any work, a run whose size from the configuration is too large.
+
+    At worst a hop lasts ``max_stance_time + max_flight_time`` (the failures stop it there),
+    so the trajectory of the kept hops (all of them, or 2 KEEP_HOPS of a long run) has at most
+    ``sample_rate_hz`` times that many rows per hop, and the integrator takes at most that time
+    over ``max_step`` steps per hop.  ConfigError naming the option and the limit.
+    """
+    opt = config.problem.options
+    kept = 2 * KEEP_HOPS if hops > 4 * KEEP_HOPS else hops
+    span = opt.max_stance_time + opt.max_flight_time
+    rows = config.output.sample_rate_hz * span * kept
+    if rows > MAX_TRAJECTORY_ROWS:
+        raise ConfigError(
+            "output.sample_rate_hz",
+            f"{config.output.sample_rate_hz:g} Hz x up to {span:g} s per hop "
+            f"(simulation.max_stance_time + max_flight_time) x {kept} hops in the trajectory "
+            f"= {rows:.3g} rows, above the limit of {MAX_TRAJECTORY_ROWS:.3g}: lower the rate, "
+            "the time limits or the hops",
+        )
+    steps = span / opt.max_step * kept
+    if steps > MAX_INTEGRATOR_STEPS:
+        raise ConfigError(
+            "simulation.max_step",
+            f"{opt.max_step:g} s allows up to {steps:.3g} integrator steps over {kept} hops of "
+            f"up to {span:g} s, above the limit of {MAX_INTEGRATOR_STEPS:.3g}: a larger "
+            "max_step, shorter time limits or fewer hops",
+        )
+
+
 def run_hop_job(
     config: Config,
     out_dir: Path,
@@ -328,6 +399,7 @@ def run_hop_job(
         hops = sum(n for _, n in schedule)
         config = replace(config, request=replace(config.request, speed=schedule[0][0]))
     hops = gopt.hops if hops is None else hops
+    check_work(config, hops)
     solve = gopt.solve if solve is None else solve
     perturb = perturb or {}
     if perturb and not solve:
@@ -461,7 +533,11 @@ def _run_and_write(
             "open_loop_multipliers_of_the_controlled_map": _multiplier_record(fb.open_loop),
         }
     summary["failure"] = None if failure is None else _failure_record(failure)
-    summary["warnings"] = _warnings(gait, touchdowns, perturb or feedback is not None)
+    from_guess = gait is not None and gait.seed not in ("file", "request")
+    summary["warnings"] = _warnings(
+        gait, touchdowns, perturb or feedback is not None, speed=summary.get("forward_speed_m_s"),
+        guess=config.problem.touchdown if from_guess else None,
+    )  # fmt: skip
     gait_rec = None
     if gait is not None:
         gait_rec = _gait_record(gait, mult, hop_list[0])

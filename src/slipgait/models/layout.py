@@ -53,6 +53,9 @@ __all__ = [
     "PLAN_COEFFS",
     "STANCE3",
     "METRICS",
+    "touchdown_layout",
+    "state_labels",
+    "STATE_UNITS",
 ]
 
 
@@ -110,11 +113,58 @@ def stance_layout(n: int) -> Layout:
     return Layout((("q", n), ("dq", n), ("r", 1), ("phi", 1), ("dr", 1), ("dphi", 1)))
 
 
+def touchdown_layout(n: int) -> Layout:
+    """The touchdown state of an ``n``-link chain (foot at rest on the ground): (q, dq)."""
+    return Layout((("q", n), ("dq", n)))
+
+
 STANCE3 = stance_layout(3)
 """The stance layout of the three-link biped (the compiled engine's)."""
 
 FLIGHT = Layout((("q_top", 1), ("dq_top", 1), ("foot", 2), ("foot_v", 2)))
 """The flight state: top-link angle and rate, foot position and velocity."""
+
+STATE_UNITS = {
+    "q": "rad",
+    "dq": "rad/s",
+    "r": "m",
+    "phi": "rad",
+    "dr": "m/s",
+    "dphi": "rad/s",
+    "q_top": "rad",
+    "dq_top": "rad/s",
+    "foot": "m",
+    "foot_v": "m/s",
+}
+"""Unit of each slot of the state layouts (stance, flight, touchdown)."""
+
+_STATE_NAMES = {
+    "q": "theta{}",
+    "dq": "dtheta{}",
+    "q_top": "theta_top",
+    "dq_top": "dtheta_top",
+    "foot": ("foot_x", "foot_y"),
+    "foot_v": ("foot_vx", "foot_vy"),
+}
+
+
+def state_labels(layout: Layout) -> tuple[tuple[str, str], ...]:
+    """``(name, unit)`` of every entry of a state of ``layout`` (stance, flight or touchdown),
+    in the names of the messages and the README: ``theta1..n`` and ``dtheta1..n`` (rad,
+    rad/s), ``r, phi, dr, dphi`` (the SLIP), ``theta_top, dtheta_top, foot_x, foot_y, foot_vx,
+    foot_vy`` (flight)."""
+    out = []
+    for name, size in layout.fields:
+        unit = STATE_UNITS[name]
+        pattern = _STATE_NAMES.get(name, name)
+        if isinstance(pattern, tuple):
+            out.extend((p, unit) for p in pattern)
+        elif size == 1:
+            out.append((pattern.format(1), unit))
+        else:
+            out.extend((pattern.format(i + 1), unit) for i in range(size))
+    return tuple(out)
+
 
 PLAN_COEFFS = 8
 """Coefficients per prescribed joint in the packed flight plan (degree <= 7)."""

@@ -27,7 +27,7 @@ from slipgait.hybrid.problem import (
     validate_touchdown,
 )
 from slipgait.hybrid.results import HopResult, PhaseResult
-from slipgait.models.layout import stance_layout
+from slipgait.models.layout import stance_layout, state_labels, touchdown_layout
 
 __all__ = [
     "TouchdownState",
@@ -288,6 +288,7 @@ def simulate_hops_until_failure(
                 t0,
                 exc.reason,
                 np.concatenate((touchdown.theta, touchdown.dtheta)),
+                state_labels(touchdown_layout(len(touchdown.theta))),
             )
             failure.hop = k
             return results, failure

@@ -43,6 +43,7 @@ import numba
 import numpy as np
 
 from slipgait.errors import ConfigError
+from slipgait.runtime import jit
 from slipgait.slip.hybrid import (
     STANCE_GUARDS,
     ground_guard,
@@ -118,7 +119,7 @@ def _refresh_cache() -> None:
 
 _refresh_cache()
 
-_jit = numba.njit(cache=True, nogil=True)
+_jit = jit(nogil=True)
 _accel = _jit(polar_acceleration)
 _linear_force = _jit(linear_spring_force)
 _polynomial_force = _jit(polynomial_spring_force)

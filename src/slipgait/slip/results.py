@@ -165,8 +165,17 @@ class GaitFailure(SimulationFailure):
         k = _BY_NAME[kind]
         return cls(k.name, k.phase, time, k.message, state)
 
+    def __init__(self, kind, phase, time, message, state=None, labels=None) -> None:
+        if labels is None and state is not None:
+            labels = _APEX_LABELS if phase == "apex_map" else _MASS_LABELS
+        super().__init__(kind, phase, time, message, state, labels)
+
     def __reduce__(self):  # picklable (e.g. out of a process pool) with its attributes
         return (type(self), (self.kind, self.phase, self.time, self.message, self.state))
+
+
+_MASS_LABELS = (("x", "m"), ("y", "m"), ("vx", "m/s"), ("vy", "m/s"))
+_APEX_LABELS = (("apex_height", "m"), ("apex_speed", "m/s"))
 
 
 @dataclass(frozen=True)

@@ -51,6 +51,7 @@ __all__ = [
     "actuator_names",
     "relative_map",
     "DEFAULT_TIMESTEP",
+    "MJCF_SIGNATURE",
 ]
 
 DEFAULT_TIMESTEP = 1e-4
@@ -114,6 +115,18 @@ def actuator_names(chain: PlanarChain) -> list[str]:
 def relative_map(n: int) -> np.ndarray:
     """S (n x n, lower-triangular ones): absolute angles q = S q_rel; absolute rates likewise."""
     return np.tril(np.ones((n, n)))
+
+
+MJCF_SIGNATURE = "<!-- slipgait:"
+"""How every model :func:`chain_to_mjcf` writes begins (``export mjcf`` replaces only such a
+file)."""
+
+
+def _comment(text: str) -> str:
+    """``text`` safe inside an XML comment (which may not contain ``--``)."""
+    while "--" in text:
+        text = text.replace("--", "- -")
+    return text.rstrip("-")
 
 
 def _num(v: float) -> str:
@@ -204,7 +217,8 @@ def chain_to_mjcf(
                 'rgba="0.8 0.2 0.2 1"/>'
             )
         lines.append(
-            f'<geom name="{lk.name}_visual" type="capsule" fromto="0 0 0 0 0 {_num(lk.length)}" '
+            f'<geom name={quoteattr(lk.name + "_visual")} type="capsule" '
+            f'fromto="0 0 0 0 0 {_num(lk.length)}" '
             f'size="{_num(0.012 if i == n - 1 else 0.008)}" contype="0" conaffinity="0" '
             'group="1" rgba="0.3 0.45 0.7 1"/>'
         )
@@ -249,12 +263,14 @@ def chain_to_mjcf(
             f'qvel="{_vec(dqrel)}"/>\n  </keyframe>'
         )
     inertia_note = (
-        f"links with zero inertia ({', '.join(substituted)}) use {NEGLIGIBLE_INERTIA:g} kg m^2"
+        f"links with zero inertia ({_comment(', '.join(substituted))}) use "
+        f"{NEGLIGIBLE_INERTIA:g} kg m^2"
         if substituted
         else "every link's inertia as given"
     )
     header = (
-        f"<!-- slipgait: planar {n}-link biped ({', '.join(lk.name for lk in chain.links)}), "
+        f"{MJCF_SIGNATURE} planar {n}-link biped "
+        f"({_comment(', '.join(lk.name for lk in chain.links))}), "
         f"foot {foot}.\n"
         "     Motion in x-z (z up), hinges about +y: a positive angle tilts the link toward +x;\n"
         "     hinge angles are relative (q_rel1 = q1, q_rel2 = q2 - q1, q_rel3 = q3 - q2).\n"

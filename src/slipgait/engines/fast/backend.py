@@ -27,7 +27,6 @@ from collections.abc import Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
-import numba
 import numpy as np
 
 from slipgait.control import flight as _flight
@@ -88,6 +87,7 @@ from slipgait.models.layout import (
     S_R,
     S_SIZE,
 )
+from slipgait.runtime import jit
 from slipgait.slip.model import LinearSpring
 
 __all__ = [
@@ -118,7 +118,7 @@ M_MID_CLEARANCE = METRICS.offset("mid_clearance")
 M_MIN_BODY = METRICS.offset("min_body_height")
 """Offsets of the metrics vector (slipgait.models.layout.METRICS), for the kernels."""
 
-_jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+_jit = jit(nogil=True, error_model="numpy")
 
 _MESSAGES = {
     0: "The solver successfully reached the end of the integration interval.",
@@ -641,9 +641,13 @@ class CompiledEngine(Engine):
         self.check(base)
         x = np.array(tuple(td.theta) + tuple(td.dtheta), dtype=float)
         tf = float(flight_time) if flight_time is not None else math.nan
-        if x.shape != (6,) or not (np.all(np.isfinite(x)) and math.isfinite(tf) and tf > 0):
-            return super().plan_end_residual(base, td, flight_time)  # raises its failure
         opt = base.options
+        if (
+            x.shape != (6,)
+            or not (np.all(np.isfinite(x)) and math.isfinite(tf) and tf > 0)
+            or np.max(np.abs(x[3:])) > opt.max_joint_rate  # the start-of-stance check
+        ):
+            return super().plan_end_residual(base, td, flight_time)  # raises its failure
         p = pack_parameters(base)
         code, res = _plan_end_kernel(
             p, x, tf, opt.rtol, opt.atol, opt.max_step, opt.max_stance_time

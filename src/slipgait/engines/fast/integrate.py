@@ -32,15 +32,15 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 from scipy.integrate._ivp import dop853_coefficients as _dop
 
 from slipgait.engines.fast.kernels import guard_direction, guard_value, guards, n_guards, rhs
+from slipgait.runtime import jit
 
 __all__ = ["dop853", "dense_eval", "dense_eval_many", "brentq_guard", "STATUS_FAILED"]
 
-_jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+_jit = jit(nogil=True, error_model="numpy")
 
 _NS = _dop.N_STAGES  # 12
 _NSE = _dop.N_STAGES_EXTENDED  # 16

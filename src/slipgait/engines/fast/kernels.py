@@ -35,7 +35,6 @@ from __future__ import annotations
 import math
 import types
 
-import numba
 import numpy as np
 
 from slipgait.hybrid.guards import (
@@ -92,6 +91,7 @@ from slipgait.models.layout import (
     S_Q,
     S_R,
 )
+from slipgait.runtime import jit
 from slipgait.slip.model import linear_spring_force, polar_acceleration, stiffness_from
 
 __all__ = [
@@ -115,15 +115,15 @@ __all__ = [
     "FOOT_MIN_OFFSET",
 ]
 
-_jit_like_reference = numba.njit(cache=True, nogil=True)
+_jit_like_reference = jit(nogil=True)
 """How the SLIP toolkit compiles the shared SLIP functions (numba's cache is per function, so
 the same options keep one cache entry valid for both users)."""
-_jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+_jit = jit(nogil=True, error_model="numpy")
 """The hot path: IEEE division (inf/NaN, as numpy) instead of Python's ZeroDivisionError."""
 
 
 def compile_same(fn, **resolved):
-    """Compile the function ``fn`` itself with numba (``njit(cache=True, nogil=True)``).
+    """Compile the function ``fn`` itself with numba (``runtime.jit(nogil=True)``: cached).
 
     A copy of the function object shares ``fn``'s code; only the global names in ``resolved``
     (other kernels that ``fn`` calls) are bound to their compiled versions, so numba compiles
