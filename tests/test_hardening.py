@@ -342,3 +342,380 @@ def test_version_and_bare_command(capsys):
     assert stop.value.code == 0 and capsys.readouterr().out.startswith("slipgait ")
     assert main([]) == 0
     assert "usage: slipgait" in capsys.readouterr().out
+
+
+# ------------------------------------------------------------- 7: the work, estimated first
+@pytest.mark.parametrize(
+    "sets, field, limit",
+    [
+        (["output.sample_rate_hz=1e5", "simulation.max_flight_time=10"],
+         "output.sample_rate_hz", "5e+06"),
+        (["simulation.max_step=1e-5"], "simulation.max_step", "2e+06"),
+    ],
+)  # fmt: skip
+def test_too_much_work_is_refused_before_starting(tmp_path, sets, field, limit):
+    """20 hops at 100 kHz for up to 10.5 s each: 2.1e7 trajectory rows (the issue's 3.2 GB);
+    max_step 1e-5 s over 20 hops of up to 1.5 s: 3e6 integrator steps.  Exit 2 naming the
+    option and the limit, before anything is simulated or written."""
+    args = ["hop", "--no-solve", "--no-figures", "--hops", "20", "--out", str(tmp_path / "o")]
+    for s in sets:
+        args += ["--set", s]
+    start = time.monotonic()
+    proc = run_cli(args, cwd=tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    line = proc.stderr.strip()
+    assert line.startswith(f"slipgait: error: {field}: ") and f"limit of {limit}" in line
+    assert "\n" not in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+    assert time.monotonic() - start < 60  # refused up front (a run would take minutes)
+
+
+def test_the_work_estimate_admits_the_defaults_and_bounds_hops():
+    from slipgait.io.config import default_config
+    from slipgait.jobs.hop import MAX_TRAJECTORY_ROWS, check_work
+
+    cfg = default_config()
+    check_work(cfg, 10_000)  # a long run keeps 10 hops: 4 kHz x 1.5 s x 10 = 6e4 rows
+    check_work(replace_output(cfg, 100_000.0), 20)  # 1e5 x 1.5 x 20 = 3e6 rows: admitted
+    assert 100_000.0 * 1.5 * 20 < MAX_TRAJECTORY_ROWS
+    assert main(QUICK + ["--hops", str(10**9)]) == 2  # --hops has the bound of gait.hops
+
+
+def replace_output(cfg, rate):
+    from dataclasses import replace
+
+    return replace(cfg, output=replace(cfg.output, sample_rate_hz=rate))
+
+
+# ------------------------------------------------------------ 8: every path a clean error
+@pytest.mark.parametrize(
+    "out, reason",
+    [
+        ("p" * 300 + "/x", "a component of the path is 300 bytes long"),
+        ("/".join(["q" * 200] * 25) + "/x", "bytes long (at most 4000)"),
+        ("F/sub", "is not a directory"),
+        ("x" * 250, "the directory name is 250 bytes long"),
+        ("x" * 245, "the directory name is 245 bytes long"),
+        ("/", "is the root directory"),
+        ("/proc/self/out", "is not writable"),  # a directory even root cannot write into
+    ],
+)
+def test_output_path_errors_are_one_line(tmp_path, out, reason):
+    (tmp_path / "F").write_text("precious")
+    proc = run_cli(QUICK + ["--out", out], cwd=tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.startswith("slipgait: error: --out: ") and reason in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
+    assert (tmp_path / "F").read_text() == "precious"
+
+
+def test_export_never_replaces_a_file_slipgait_did_not_write(tmp_path):
+    (tmp_path / "thesis.tex").write_text("years of work")
+    for out, reason in [
+        ("thesis.tex", "was not written by slipgait"),
+        ("/", "is a directory"),
+        (".", "is a directory"),
+        ("thesis.tex/x.xml", "is not a directory"),
+        ("p" * 300, "300 bytes long"),
+    ]:
+        proc = run_cli(["export", "mjcf", "--out", out], cwd=tmp_path)
+        assert proc.returncode == 2, (out, proc.stderr)
+        assert proc.stderr.startswith("slipgait: error: --out: ") and reason in proc.stderr
+        assert len(proc.stderr.strip().splitlines()) == 1
+    assert (tmp_path / "thesis.tex").read_text() == "years of work"
+    assert run_cli(["export", "mjcf", "--out", "biped.xml"], cwd=tmp_path).returncode == 0
+    first = (tmp_path / "biped.xml").read_text()
+    assert run_cli(["export", "mjcf", "--out", "biped.xml"], cwd=tmp_path).returncode == 0
+    assert (tmp_path / "biped.xml").read_text() == first  # its own file is replaced
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["hop", "--hops", "1", "--no-figures", "--gait", "{}"],
+        ["compare", "--no-figures", "--gait", "{}"],
+        ["validate", "--engine", "mujoco", "--hops", "1", "--no-figures", "--gait", "{}"],
+        ["design", "sweep", "--study", "{}"],
+        ["hop", "--no-solve", "--hops", "1", "--no-figures", "--config", "{}"],
+    ],
+)
+@pytest.mark.parametrize("source", ["/dev/zero", "pipe", "dir", "damaged"])
+def test_input_files_that_are_devices_pipes_or_damaged_are_one_line(tmp_path, argv, source):
+    """/dev/zero was read until memory ran out (rc 137 here) and a named pipe hung forever."""
+    if source == "pipe":
+        os.mkfifo(tmp_path / "pipe")
+        path = str(tmp_path / "pipe")
+    elif source == "dir":
+        path = str(tmp_path)
+    elif source == "damaged":
+        (tmp_path / "damaged").write_bytes(b'{"touchdown_state": \x00\xff [[[')
+        path = str(tmp_path / "damaged")
+    else:
+        path = source
+    args = [path if a == "{}" else a for a in argv] + ["--out", str(tmp_path / "out")]
+    proc = run_cli(args, cwd=tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
+    assert proc.stderr.startswith("slipgait: error: --")
+
+
+# ---------------------------------------------------------- 9: rates, reasons, warnings
+@pytest.mark.parametrize("engine", ["fast", "reference"])
+def test_max_joint_rate_is_enforced_when_the_touchdown_rates_exceed_it(engine):
+    """The guard max_joint_rate - max |q'| watches a downward crossing; a stance that starts
+    above the limit (|dtheta2| = 11.64 rad/s > 5) never crosses it and ran to takeoff."""
+    from dataclasses import replace
+
+    from slipgait.analysis.periodic import plan_end_residual
+    from slipgait.errors import SimulationFailure
+    from slipgait.io.config import default_config
+    from slipgait.simulation.hop import simulate_hop
+
+    p = default_config().problem
+    p = replace(p, options=replace(p.options, engine=engine, max_joint_rate=5.0))
+    for run in (lambda: simulate_hop(p), lambda: plan_end_residual(p, p.touchdown, 0.115)):
+        with pytest.raises(SimulationFailure) as info:
+            run()  # the hop, and the fused plan-end evaluation of the solver
+        exc = info.value
+        assert (exc.kind, exc.phase, exc.time) == ("joint_rate_at_touchdown", "stance", 0.0)
+        assert "|dtheta2| = 11.64 rad/s" in exc.message and "max_joint_rate = 5" in exc.message
+    ok = replace(p, options=replace(p.options, max_joint_rate=50.0))  # above every rate: hops
+    assert simulate_hop(ok).stance.t1 > 0.06
+
+
+@pytest.mark.parametrize(
+    "setting, field",
+    [
+        ("simulation.max_stance_time=1e-20", "simulation.max_stance_time"),
+        ("slip.stiffness_per_mass=1e300", "slip.stiffness_per_mass"),
+        ("links.torso.mass=1e300", "links.torso.mass"),
+    ],
+)
+def test_the_issues_misleading_reasons_name_the_option(tmp_path, setting, field, capsys):
+    """Once reported as "no_flight ... at t = 0 s" or blamed on touchdown.dtheta."""
+    assert main(QUICK + ["--out", str(tmp_path / "o"), "--set", setting]) == 2
+    assert capsys.readouterr().err.startswith(f"slipgait: error: {field}: must lie within")
+
+
+_WARNS_THEN_FAILS = """
+import sys
+import numpy as np
+import slipgait.jobs.hop as job
+from slipgait.errors import SimulationFailure
+
+def run_hop_job(*args, **kwargs):
+    np.log(np.zeros(2))                 # RuntimeWarning: divide by zero
+    np.sqrt(-np.ones(1))                # RuntimeWarning: invalid value
+    raise SimulationFailure("no_takeoff", "stance", 0.1, "test", np.zeros(2), (("r", "m"),) * 2)
+
+job.run_hop_job = run_hop_job
+sys.argv = ["slipgait", "hop", "--no-solve", "--hops", "1", "--no-figures", "--out", sys.argv[1]]
+from slipgait.cli import run
+run()
+"""
+
+
+def test_runtime_warnings_do_not_precede_the_error_line(tmp_path):
+    env = {**os.environ, "PYTHONWARNINGS": "default"}  # what a user's environment may set
+    proc = subprocess.run(
+        [sys.executable, "-c", _WARNS_THEN_FAILS, str(tmp_path / "o")],
+        capture_output=True, text=True, timeout=120, env=env,
+    )  # fmt: skip
+    assert proc.returncode == 3
+    assert proc.stderr.strip().splitlines() == [
+        "slipgait: simulation failed: no_takeoff: test (stance at t = 0.1 s; r=0 m, r=0 m)"
+    ]
+
+
+# ------------------------------------------------------------------- 10: MJCF link names
+EVIL = [
+    'torso" pos="0 0 0"/><geom type="box" size="1 1 1" mass="1000"/><body name="x',
+    "a<b>c",
+    "x-->y",
+    "thigh",  # a duplicate
+    "",
+    "a b",
+]
+
+
+@pytest.mark.parametrize("name", EVIL)
+def test_link_names_are_restricted_at_config_load(name, tmp_path):
+    from slipgait.io.config import config_from_dict, load_config
+
+    with pytest.raises(ConfigError) as err:
+        config_from_dict({"links": {"torso": {"name": name}}})
+    assert err.value.field == "links.torso.name"
+    with pytest.raises(ConfigError) as err:
+        config_from_dict({"links": [{"name": "shank"}, {"name": "thigh"}, {"name": name}]})
+    assert err.value.field == "links[2].name"
+    path = tmp_path / "c.toml"
+    path.write_text(f"[links.torso]\nname = {json.dumps(name)}\n")
+    with pytest.raises(ConfigError):
+        load_config(path)
+    assert "\n" not in str(err.value)
+
+
+def test_the_mjcf_writer_escapes_any_name():
+    """A chain built in Python is not checked by the configuration: the writer escapes."""
+    import xml.etree.ElementTree as ET
+    from dataclasses import replace
+
+    from slipgait.models.chain import PlanarChain
+    from slipgait.validation.mjcf import chain_to_mjcf
+
+    paper = PlanarChain.paper()
+    names = [EVIL[0], "a<b>c & d", "x-->y--"]
+    chain = PlanarChain(
+        tuple(replace(lk, name=n) for lk, n in zip(paper.links, names, strict=True)),
+        paper.gravity,
+    )
+    xml = chain_to_mjcf(chain, foot="free")
+    root = ET.fromstring(xml)  # well-formed: the comment and the attributes hold
+    bodies = root.findall(".//body")
+    assert [b.get("name") for b in bodies] == names  # the names as given, nothing injected
+    geoms = root.findall(".//geom")
+    assert sorted(g.get("name") for g in geoms) == sorted(
+        ["ground", "foot"] + [f"{n}_visual" for n in names]
+    )
+    assert all(g.get("type") != "box" for g in geoms)
+    mujoco = pytest.importorskip("mujoco")
+    model = mujoco.MjModel.from_xml_string(xml)
+    assert (model.nbody, model.ngeom) == (4, 5)
+    total = float(model.body_mass.sum())
+    assert total == pytest.approx(chain.total_mass, rel=1e-12)  # no 1000 kg box
+
+
+# --------------------------------------------------- 12, 16: numba's cache, compile notice
+def _unwritable_copy(tmp_path) -> tuple[Path, dict]:
+    """A copy of the package whose every __pycache__ is a plain file (no cache beside the
+    sources, for root too), with NUMBA_CACHE_DIR and HOME under a file (no user cache)."""
+    import shutil
+
+    import slipgait
+
+    pkg = tmp_path / "pkg"
+    shutil.copytree(
+        Path(slipgait.__file__).parent, pkg / "slipgait",
+        ignore=shutil.ignore_patterns("__pycache__"),
+    )  # fmt: skip
+    for d in [pkg, *[p for p in pkg.rglob("*") if p.is_dir()]]:
+        (d / "__pycache__").write_text("")
+    blocked = tmp_path / "blocked"
+    blocked.write_text("")
+    env = {k: v for k, v in os.environ.items() if k not in ("XDG_CACHE_HOME", "PYTHONWARNINGS")}
+    env.update(
+        PYTHONPATH=str(pkg), NUMBA_CACHE_DIR=str(blocked / "numba"), HOME=str(blocked),
+        PYTHONDONTWRITEBYTECODE="1",
+    )  # fmt: skip
+    if os.geteuid() != 0:
+        for p in [pkg, *pkg.rglob("*")]:
+            p.chmod(p.stat().st_mode & ~0o222)
+    return pkg, env
+
+
+@pytest.mark.slow
+def test_an_unwritable_numba_cache_falls_back_to_compiling(tmp_path):
+    """numba raised "cannot cache function ...: no locator available" on import, so every
+    command failed, `config --check` included.  Now: one warning line, then the command."""
+    from slipgait.runtime import COMPILE_NOTICE, NO_CACHE_WARNING
+
+    pkg, env = _unwritable_copy(tmp_path)
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[links.torso]\nmass = 0.5\n")
+    for args in (["config", "--check", str(cfg)], QUICK + ["--out", str(tmp_path / "o")]):
+        proc = subprocess.run(
+            SLIPGAIT + args, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600
+        )
+        assert proc.returncode == 0, proc.stderr
+        import_check = "import slipgait; print(slipgait.__file__)"
+        here = subprocess.run([sys.executable, "-c", import_check], env=env, capture_output=True,
+                              text=True).stdout  # fmt: skip
+        assert here.startswith(str(pkg))  # the copy ran, not the installed package
+        lines = proc.stderr.strip().splitlines()
+        assert lines.count(NO_CACHE_WARNING) == 1
+        assert all(ln == NO_CACHE_WARNING or ln.startswith("slipgait: compiling") for ln in lines)
+        if args[0] == "hop":  # the kernels compiled (no cache), and said so once
+            notice = [ln for ln in lines if ln.startswith("slipgait: compiling")]
+            assert len(notice) == 1 and "no kernel cache" in notice[0]
+            assert COMPILE_NOTICE.split(" (")[0] in notice[0]
+            assert json.loads((tmp_path / "o" / "summary.json").read_text())["hops_completed"]
+    assert not any(p.suffix in (".nbi", ".nbc") for p in tmp_path.rglob("*"))
+
+
+def test_the_compile_notice_is_printed_on_a_cache_miss_only(tmp_path):
+    """A kernel of a fresh module (its cache empty) is compiled: the notice, once; the same
+    kernel loaded from its cache in a second process: no notice."""
+    mod = tmp_path / "slipgait_probe_kernels.py"
+    mod.write_text(
+        "from slipgait.runtime import jit\n"
+        "f = jit(nogil=True)(lambda x: x + 1.0)\n"
+        "g = jit(nogil=True)(lambda x: 2.0 * x)\n"
+    )
+    code = (
+        "import slipgait_probe_kernels as k\n"
+        "from slipgait.runtime import announce_compiles\n"
+        "announce_compiles()\n"
+        "print(k.f(1.0), k.g(1.0))\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(tmp_path)}
+    runs = [
+        subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True,
+                       text=True, timeout=300)
+        for _ in range(2)
+    ]  # fmt: skip
+    assert [r.stdout.split() for r in runs] == [["2.0", "2.0"]] * 2
+    assert runs[0].stderr.count("slipgait: compiling") == 1
+    assert "slipgait: compiling" not in runs[1].stderr
+
+
+# ----------------------------------------------------------- 14: infeasible optimization
+def test_infeasible_optimization_exits_3_with_the_best_violation_and_a_table(tmp_path):
+    """--torque-limit 0.1 N m: no periodic gait needs so little (the default needs 1.5 N m).
+    Once exit 0 with "reduction": 0.0 and ~100 lines of JSON on stdout."""
+    out = tmp_path / "opt"
+    proc = run_cli(
+        ["gait", "optimize", "--objective", "peak-torque", "--torque-limit", "0.1", "--out",
+         str(out)], cwd=tmp_path,
+    )  # fmt: skip
+    assert proc.returncode == 3, proc.stderr
+    err = proc.stderr.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("slipgait: simulation failed: infeasible: ")
+    result = json.loads((out / "optimum.json").read_text())  # the JSON stays in the file
+    assert result["feasible"] is False
+    worst = result["worst_violation"]
+    assert worst["label"] == "peak |tau|" and worst["limit"] == 0.1
+    peak = max(v for k, v in result["optimum"].items() if k.startswith("peak_abs_tau_"))
+    assert worst["value"] == peak and worst["violation"] == pytest.approx(peak - 0.1, abs=1e-12)
+    assert f"violation {worst['violation']:.3g} N m" in err[0]
+    table = proc.stdout
+    assert "{" not in table and len(table.splitlines()) < 25
+    assert "default gait" in table and "optimum" in table
+    assert "constraint peak |tau| <= 0.1 N m" in table and "(violated)" in table
+
+
+# -------------------------------------------------------------- 16: bench and validate
+@pytest.mark.slow
+def test_bench_prints_a_progress_line_per_measurement():
+    from slipgait.jobs.bench import measure
+
+    lines: list[str] = []
+    result = measure("fast", quick=True, progress=lines.append)
+    assert len(lines) == 7 and lines[0].startswith("warming up")
+    for key, line in (("warm-up", 1), ("gait solve", 2), ("one hop", 3), ("MuJoCo", 4),
+                      ("batch", 5)):  # fmt: skip
+        assert lines[line].lower().startswith(key.lower()), lines
+    assert lines[-1] == f"cold start: median {result['cold_start_s']:.3g} s"
+
+
+def test_validate_says_what_it_is_doing(tmp_path):
+    pytest.importorskip("mujoco")
+    proc = run_cli(
+        ["validate", "--engine", "mujoco", "--hops", "1", "--no-figures", "--out",
+         str(tmp_path / "v")], cwd=tmp_path,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr.strip().splitlines() == [
+        "slipgait validate: solving the periodic gait...",
+        "slipgait validate: replaying the stances and 1 hops in MuJoCo...",
+        f"slipgait validate: writing {tmp_path / 'v'}...",
+    ]

@@ -15,11 +15,31 @@ import math
 
 import numpy as np
 
-__all__ = ["SlipgaitError", "ConfigError", "SimulationFailure", "format_state", "TIMED_PHASES"]
+__all__ = [
+    "SlipgaitError",
+    "ConfigError",
+    "SimulationFailure",
+    "format_state",
+    "one_line",
+    "TIMED_PHASES",
+]
 
 
 class SlipgaitError(Exception):
     """Base class of the package's errors."""
+
+
+MAX_REASON = 500
+"""Characters of a ConfigError's reason in its message (the rest is cut: a value quoted in it
+may be a megabyte of text)."""
+
+
+def one_line(text, limit: int) -> str:
+    """``text`` on one line (control characters escaped) and at most ``limit`` characters."""
+    text = str(text)
+    if any(ord(c) < 32 or ord(c) == 127 for c in text):
+        text = "".join(c if 32 <= ord(c) != 127 else repr(c)[1:-1] for c in text)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 class ConfigError(SlipgaitError, ValueError):
@@ -28,7 +48,7 @@ class ConfigError(SlipgaitError, ValueError):
     def __init__(self, field: str, reason: str) -> None:
         self.field = field
         self.reason = reason
-        super().__init__(f"{field}: {reason}")
+        super().__init__(f"{one_line(field, 200)}: {one_line(reason, MAX_REASON)}")
 
 
 TIMED_PHASES = ("stance", "flight", "touchdown", "takeoff")

@@ -157,7 +157,10 @@ def _listen_for_compiles(numba) -> None:
                 _STATE["announced"] = True
                 line = COMPILE_NOTICE
                 if not _STATE["cache"]:
-                    line = line.replace("; about 30 s, cached afterwards", "; about 30 s")
+                    line = line.replace(
+                        "the first run after an install or a change; about 30 s, cached afterwards",
+                        "no kernel cache: on every run, about 30 s",
+                    )
                 print(line, file=sys.stderr, flush=True)
 
         def on_end(self, ev) -> None:

@@ -44,6 +44,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from slipgait.analysis.periodic import (
+    GAIT_LABELS,
     GAIT_VARIABLES,
     GaitSolveFailure,
     PeriodicGait,
@@ -272,7 +273,9 @@ def _polish(evals: _Evaluations, x: np.ndarray, tol: float, max_iterations: int)
     def fun(z):
         res, met, ok = evals.batch(z[None, :])
         if not ok[0]:
-            raise SimulationFailure("polish_failed", "solver", 0.0, "the hop fails", z)
+            raise SimulationFailure(
+                "polish_failed", "solver", None, "the hop fails", z, GAIT_LABELS[: len(z)]
+            )
         rows = evals._rows(res, met, ok)[0]
         # the full eq. 11 (its two dependent rows too: they must vanish as well)
         return np.concatenate((rows[1 : 1 + n_eq], [res[0, 1], 10.0 * res[0, 2]]))

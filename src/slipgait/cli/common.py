@@ -2,7 +2,26 @@
 
 from __future__ import annotations
 
-__all__ = ["add_config_options"]
+import math
+
+from slipgait.errors import ConfigError
+
+__all__ = ["add_config_options", "check_count", "check_finite"]
+
+MAX_HOPS = 10_000
+"""Most hops one command simulates (gait.hops has the same bound)."""
+
+
+def check_count(value: int | None, option: str, lo: int, hi: int) -> None:
+    """A size-like option (hops, steps, repeats) within [lo, hi]: ConfigError otherwise (a
+    count the user did not mean, 10**9 hops, would otherwise run for days)."""
+    if value is not None and not lo <= value <= hi:
+        raise ConfigError(option, f"must be an integer within [{lo}, {hi}], got {value}")
+
+
+def check_finite(value: float | None, option: str) -> None:
+    if value is not None and not math.isfinite(value):
+        raise ConfigError(option, f"must be finite, got {value}")
 
 
 def add_config_options(parser) -> None:

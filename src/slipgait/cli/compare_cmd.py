@@ -27,7 +27,7 @@ import argparse
 import math
 from pathlib import Path
 
-from slipgait.cli.common import add_config_options
+from slipgait.cli.common import add_config_options, check_count
 from slipgait.errors import ConfigError
 from slipgait.io.config import load_config
 
@@ -121,6 +121,7 @@ def parse_speeds(text: str, option: str = "--speeds") -> list[float]:
 
 
 def run(args: argparse.Namespace) -> int:
+    check_count(args.repeats, "--repeats", 1, 1000)
     config = load_config(args.config, args.set)
     speeds = None
     if args.speed is not None:

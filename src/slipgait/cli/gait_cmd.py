@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from slipgait.cli.common import add_config_options
+from slipgait.cli.common import add_config_options, check_count, check_finite
 from slipgait.io.config import load_config
 
 
@@ -122,6 +122,9 @@ def run_sweep_cmd(args: argparse.Namespace) -> int:
     from slipgait.analysis.families import SweepSpec, sweep_values
     from slipgait.jobs.gait import run_sweep_job
 
+    check_count(args.steps, "--steps", 1, 10_000)
+    check_finite(args.start, "--from")
+    check_finite(args.stop, "--to")
     config = load_config(args.config, args.set)
     spec = SweepSpec(
         args.parameter,

@@ -7,7 +7,7 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from slipgait.cli.common import add_config_options
+from slipgait.cli.common import MAX_HOPS, add_config_options, check_count, check_finite
 from slipgait.errors import ConfigError
 from slipgait.io.config import load_config
 
@@ -123,8 +123,9 @@ def run(args: argparse.Namespace) -> int:
     from slipgait.jobs.hop import parse_perturbation, run_hop_job
 
     config = load_config(args.config, args.set)
-    if args.hops is not None and args.hops < 1:
-        raise ConfigError("--hops", f"must be at least 1, got {args.hops}")
+    check_count(args.hops, "--hops", 1, MAX_HOPS)
+    for option in ("speed", "hop_height"):
+        check_finite(getattr(args, option), f"--{option.replace('_', '-')}")
     over = {k: getattr(args, k) for k in ("speed", "hop_height") if getattr(args, k) is not None}
     if over:
         if args.gait or args.no_solve:

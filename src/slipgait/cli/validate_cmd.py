@@ -7,8 +7,7 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from slipgait.cli.common import add_config_options
-from slipgait.errors import ConfigError
+from slipgait.cli.common import add_config_options, check_count
 from slipgait.io.config import load_config
 
 
@@ -75,8 +74,7 @@ def run(args: argparse.Namespace) -> int:
     from slipgait.validation.mujoco_replay import load_mujoco
 
     load_mujoco()  # a missing engine is bad input (exit 2), before any work
-    if args.hops < 1:
-        raise ConfigError("--hops", f"must be at least 1, got {args.hops}")
+    check_count(args.hops, "--hops", 1, 1000)
     config = load_config(args.config, args.set)
     summary = run_validate_job(
         config,

@@ -382,10 +382,25 @@ def _coerce(where: str, opt: Option, value: Any) -> Any:
         raise ConfigError(where, f"must be finite, got {value}")
     if opt.kind is int and isinstance(value, int) and abs(value) > 2**53:
         raise ConfigError(where, f"integer too large: {str(value)[:20]}...")
-    if opt.kind is list and isinstance(value, list):
+    if opt.kind is list or isinstance(opt.default, (list, tuple)):
+        if not isinstance(value, list):
+            raise ConfigError(where, f"expected a list, got {type(value).__name__} {value!r}")
+        default = list(opt.default or [])
+        numbers = bool(default) and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in default
+        )
+        names = bool(default) and all(isinstance(v, str) for v in default)
         for i, v in enumerate(value):
             if isinstance(v, (list, dict)):
                 raise ConfigError(f"{where}[{i}]", f"expected a value, got {type(v).__name__}")
+            if numbers and (isinstance(v, bool) or not isinstance(v, (int, float))):
+                raise ConfigError(f"{where}[{i}]", f"expected a number, got {v!r}")
+            if numbers and isinstance(v, int) and abs(v) > 2**53:
+                raise ConfigError(f"{where}[{i}]", f"integer too large: {str(v)[:20]}...")
+            if numbers and not math.isfinite(v):
+                raise ConfigError(f"{where}[{i}]", f"must be finite, got {v}")
+            if names and not isinstance(v, str):
+                raise ConfigError(f"{where}[{i}]", f"expected a name, got {v!r}")
     return value
 
 
