@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -140,6 +141,8 @@ MAX_GAIT_BYTES = 16 << 20
 def _read_gait_json(path) -> object:
     from slipgait.io.config import read_input_text
 
+    if not os.path.lexists(path):
+        raise ConfigError("--gait", f"no such file: {path}")
     text = read_input_text(path, "--gait", MAX_GAIT_BYTES)
     try:
         return json.loads(text)
