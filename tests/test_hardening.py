@@ -708,13 +708,15 @@ def test_bench_prints_a_progress_line_per_measurement():
 
 
 def test_validate_says_what_it_is_doing(tmp_path):
+    """The feed-forward replay's stages (the closed loop has its progress bar)."""
     pytest.importorskip("mujoco")
     proc = run_cli(
-        ["validate", "--engine", "mujoco", "--hops", "1", "--no-figures", "--out",
-         str(tmp_path / "v")], cwd=tmp_path,
+        ["validate", "--engine", "mujoco", "--controller", "feed-forward", "--hops", "1",
+         "--no-figures", "--out", str(tmp_path / "v")], cwd=tmp_path,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
-    assert proc.stderr.strip().splitlines() == [
+    lines = [ln for ln in proc.stderr.strip().splitlines() if "compiling" not in ln]  # 1st run
+    assert lines == [
         "slipgait validate: solving the periodic gait...",
         "slipgait validate: replaying the stances and 1 hops in MuJoCo...",
         f"slipgait validate: writing {tmp_path / 'v'}...",

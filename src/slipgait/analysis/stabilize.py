@@ -33,6 +33,7 @@ from typing import ClassVar
 import numpy as np
 
 from slipgait.analysis.periodic import GaitSolveFailure, PeriodicGait, solve_equations
+from slipgait.control.flight import DEFAULT_HOLD_TIME
 from slipgait.control.stabilizer import INPUT_LIMITS, INPUTS, HopFeedback
 from slipgait.engines import get_engine
 from slipgait.errors import ConfigError, SimulationFailure
@@ -50,6 +51,8 @@ __all__ = [
     "controlled_map",
     "linearize",
     "design_feedback",
+    "stabilizing_feedback",
+    "LANDING_FALLBACKS",
 ]
 
 METHODS = ("lqr", "deadbeat")
@@ -60,6 +63,10 @@ FAR_RHO = 100.0
 FAR_THRESHOLD = 3.0
 """Deviation (2-norm of the deviation over 0.01 rad, 0.1 rad/s per entry) beyond which the
 gentle gains act."""
+_SPEED_SCALE = 0.1
+"""m/s: the loop's speed error counts as much as 0.1 rad of state in the fixed point's solve."""
+_RISE_SCALE = 0.001
+"""m: and its hop height's error, per mm."""
 _STATE_SCALE = np.array([0.01, 0.01, 0.01, 0.1, 0.1, 0.1])
 """rad, rad/s: deviations of about equal concern in the LQR cost."""
 
@@ -94,6 +101,13 @@ class ControlOptions:
         unit="1",
         doc="LQR weight of the inputs for large deviations (gentler gains)",
         check=within(1e-6, 1e6),
+    )
+    hold_time: float = option(
+        DEFAULT_HOLD_TIME,
+        unit="s",
+        doc="a foot that has not landed when its plan ends: the leg stops with this time "
+        "constant and falls with the body (control.flight; 0: the polynomial continues)",
+        check=within(0.0, 1.0),
     )
 
     def __post_init__(self) -> None:
@@ -166,6 +180,13 @@ def controlled_map(
     with the inputs ``u`` (named by ``inputs``) added to the loop's nominal ones, on the
     loop's section (plan end, or the event: the same with a planned landing); and the
     kinetic energy the impact took (J)."""
+    x_next, loss, _ = _controlled_hop(controlled, x, u, inputs)
+    return x_next, loss
+
+
+def _controlled_hop(controlled: ControlledGait, x, u, inputs):
+    """:func:`controlled_map`, the hop's mean forward speed (step / cycle time, m/s) and the
+    rise of its CoM in flight above its takeoff height (m)."""
     adj = dict(zip(inputs, np.asarray(u, dtype=float), strict=True))
     problem = _adjusted_problem(controlled.gait, x, controlled.target, controlled.base, adj)
     engine = get_engine(problem.options.engine)
@@ -179,11 +200,17 @@ def controlled_map(
     ch = problem.chain
     dq_plus, _ = ch.foot_impact(q, dq, v)
     loss = ch.kinetic_energy(q, dq, v) - ch.kinetic_energy(q, dq_plus)
-    return np.concatenate((q, dq_plus)), float(loss)
+    speed = float(y[FLIGHT.foot][0]) / (stance.t1 - stance.t0 + plan.duration)
+    vy = float(ch.com_velocity(y_to[st.q], y_to[st.dq])[1])
+    rise = 0.5 * max(vy, 0.0) ** 2 / ch.gravity
+    return np.concatenate((q, dq_plus)), float(loss), (speed, rise)
 
 
 def controlled(
-    gait: PeriodicGait, landing: float | None = None, seed: ControlledGait | None = None
+    gait: PeriodicGait,
+    landing: float | None = None,
+    seed: ControlledGait | None = None,
+    hold_time: float = DEFAULT_HOLD_TIME,
 ) -> ControlledGait:
     """The loop around ``gait``: the paper's at-rest landing (``landing=None``), or a planned
     landing at ``landing`` m/s straight down (0: at rest).  For a transversal landing
@@ -191,10 +218,17 @@ def controlled(
     that the impact keeps the centroidal angular momentum) and the rest-length preload (so that
     the stance returns the impact's energy) are solved for: the fixed point of the map, by
     Levenberg-Marquardt from the gait's touchdown state, or, with ``seed`` (the loop of a
-    neighbouring gait), from the same offsets as the seed's: a continuous branch of loops."""
+    neighbouring gait), from the same offsets as the seed's: a continuous branch of loops.
+    With a planned landing the gait's flight profile holds the posture past the plan's end
+    with ``hold_time`` (s, :mod:`slipgait.control.flight`; nothing before it changes)."""
     x_star = gait.touchdown.vector
     if landing is None:
         return ControlledGait(gait, x_star, x_star.copy(), {})
+    profile = gait.problem.profile
+    if profile.hold_time != hold_time:
+        gait = replace(
+            gait, problem=replace(gait.problem, profile=replace(profile, hold_time=hold_time))
+        )
     if not (np.isfinite(landing) and 0.0 <= landing <= 1.0):
         raise ConfigError("control.landing_speed", f"must lie in [0, 1] m/s, got {landing}")
     base = {"landing_vy": float(landing), "landing_vx": 0.0, "rest_length": 0.0}
@@ -208,13 +242,23 @@ def controlled(
         vx, pre = z[2 * n :] * scale
         return {**base, "landing_vx": float(vx), "rest_length": float(pre)}
 
+    # the gait's own speed and hop height: the loop keeps them.  The map's fixed points with
+    # the two extra unknowns form a 2-parameter family, and a solve free to slide along it
+    # lands elsewhere (measured at the default gait: -0.19 m/s against the gait's 0.109);
+    # with these two equations the system is square
+    _, _, (v_star, h_star) = _controlled_hop(
+        ControlledGait(gait, x_star, x_star, {}), x_star, (), ()
+    )
+
     def fixed_point(z):
         try:
             c = ControlledGait(gait, z[: 2 * n], x_star, inputs_of(z))
-            x_next, _ = controlled_map(c, z[: 2 * n], np.zeros(0), ())
+            x_next, _, (v, h) = _controlled_hop(c, z[: 2 * n], np.zeros(0), ())
         except ConfigError as exc:  # an input beyond its bounds: a failed trial point
             raise SimulationFailure("invalid_input", "solver", 0.0, str(exc)) from None
-        return x_next - z[: 2 * n]
+        return np.concatenate(
+            (x_next - z[: 2 * n], [(v - v_star) / _SPEED_SCALE, (h - h_star) / _RISE_SCALE])
+        )
 
     z0 = np.concatenate((x_star, [0.0, 0.0]))
     if seed is not None and seed.landing_speed == landing:  # continuation from a neighbour
@@ -222,7 +266,7 @@ def controlled(
         z0 = np.concatenate(
             (x_star + shift, np.array([seed.base["landing_vx"], seed.base["rest_length"]]) / scale)
         )
-    raw = solve_equations(fixed_point, z0, max_iterations=60, size=2 * n)
+    raw = solve_equations(fixed_point, z0, max_iterations=60, size=2 * n + 2)
     err = float(np.linalg.norm(fixed_point(raw.x)))
     if err > 1e-9:
         inputs = inputs_of(raw.x)
@@ -347,3 +391,31 @@ def design_feedback(
         scale=_STATE_SCALE,
         profile=loop.gait.problem.profile,
     )
+
+
+LANDING_FALLBACKS = (0.01, 0.03, 0.05, 0.1, 0.005)
+"""m/s: the planned landing speeds tried, in this order, where the configured one's loop has no
+fixed point (its foot scuffs) (:func:`stabilizing_feedback`)."""
+
+
+def stabilizing_feedback(
+    gait: PeriodicGait, control: ControlOptions | None = None, seed: ControlledGait | None = None
+) -> tuple[ControlledGait, HopFeedback]:
+    """The loop around ``gait`` with a planned landing (:func:`controlled`) and its feedback
+    (:func:`design_feedback`) as ``control`` (default :class:`ControlOptions`) configures them:
+    the configured landing speed first and, where its loop has no fixed point, the first of
+    :data:`LANDING_FALLBACKS` that has.  ``seed``: the loop of a neighbouring gait (a
+    continuous branch over a gait library).  Raises the first GaitSolveFailure when none has."""
+    control = control if control is not None else ControlOptions()
+    tries = [control.landing_speed] + [v for v in LANDING_FALLBACKS if v != control.landing_speed]
+    failure = None
+    for v in tries:
+        try:
+            loop = controlled(gait, v, seed, control.hold_time)
+            break
+        except GaitSolveFailure as exc:
+            failure = failure or exc
+    else:
+        raise failure
+    fb = design_feedback(loop, control.method, rho=control.rho, far_rho=control.far_rho)
+    return loop, fb

@@ -15,7 +15,9 @@ Without ``--speed``/``--speeds`` the gait is the one of ``slipgait hop`` (solved
                              fig11_torques.png, compare_ground_forces.png, kajita_cop.png
 
 With ``--speed V`` or ``--speeds V1,V2,...`` the gait at each speed comes from
-:func:`~slipgait.baselines.compare.gait_at_speed`, and DIR holds one folder ``v<speed>`` per
+:func:`~slipgait.baselines.compare.gait_at_speed` (``find_gait`` with the configured request at
+that speed, seeded from the shipped gait library; its flight profile is the quintic, which
+Kajita's pattern flies with too), and DIR holds one folder ``v<speed>`` per
 speed (the files above), ``index.json`` and ``index.md`` (every speed, reached or not, and the
 verdicts) and ``figures/compare_vs_speed.png``.  A speed that a method cannot reach is a row
 with its reason; the command then exits with status 3 after writing the rest.
@@ -31,7 +33,10 @@ from slipgait.cli.common import add_config_options, check_count
 from slipgait.errors import ConfigError
 from slipgait.io.config import load_config
 
-__all__ = ["register", "run", "parse_speeds"]
+__all__ = ["register", "run", "parse_speeds", "MAX_SPEED"]
+
+MAX_SPEED = 10.0
+"""m/s, the largest speed a gait can be requested at (``GaitRequest.speed``)."""
 
 
 def register(sub) -> None:
@@ -114,6 +119,8 @@ def parse_speeds(text: str, option: str = "--speeds") -> list[float]:
             raise ConfigError(option, f"not a number: {part!r}") from None
         if not math.isfinite(v) or v <= 0:
             raise ConfigError(option, f"speeds must be positive and finite (m/s), got {part!r}")
+        if v > MAX_SPEED:  # the gait request's range, checked here before any work is done
+            raise ConfigError(option, f"speeds must be at most {MAX_SPEED:g} m/s, got {part!r}")
         out.append(v)
     if len(set(out)) != len(out):
         raise ConfigError(option, f"repeated speed in {text!r}")
