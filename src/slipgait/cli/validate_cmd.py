@@ -5,10 +5,11 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 from dataclasses import replace
 from pathlib import Path
 
-from slipgait.cli.common import add_config_options
+from slipgait.cli.common import add_config_options, check_count
 from slipgait.errors import ConfigError
 from slipgait.io.config import load_config
 
@@ -246,8 +247,7 @@ def run(args: argparse.Namespace) -> int:
     from slipgait.validation.mujoco_replay import load_mujoco
 
     load_mujoco()  # a missing engine is bad input (exit 2), before any work
-    if args.hops is not None and args.hops < 1:
-        raise ConfigError("--hops", f"must be at least 1, got {args.hops}")
+    check_count(args.hops, "--hops", 1, 1000)
     if args.controller == "feed-forward":
         bad = _given(args, _CLOSED_LOOP_ONLY)
         if args.no_stabilizer or args.terrain != "flat":
@@ -274,6 +274,7 @@ def _run_feed_forward(args) -> int:
         settings=settings,
         gait_path=args.gait,
         figures=not args.no_figures,
+        progress=lambda line: print(f"slipgait validate: {line}...", file=sys.stderr, flush=True),
     )
     s = summary
     fail = s["failure"]
@@ -304,6 +305,13 @@ def _run_closed_loop(args) -> int:
         raise ConfigError("--speed", "solves for a gait: drop --gait")
     settings, gains = closed_loop_settings(args)
     config = load_config(args.config, args.set)
+    # the input files and the output path before the progress bar: a bad one is one line
+    from slipgait.io.output import check_output_directory
+    from slipgait.io.results import load_gait
+
+    check_output_directory(args.out)
+    if args.gait is not None:
+        load_gait(args.gait, config.problem.chain.n)
     total = sum(k for _, k in schedule) if schedule else (args.hops or 10)
     bar, tick = _progress_bar(total)
     with bar:

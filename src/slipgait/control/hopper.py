@@ -92,7 +92,7 @@ from slipgait.control.stabilizer import HopFeedback
 from slipgait.control.sync import SyncGains, SynchronizationController, slip_initial_state
 from slipgait.errors import ConfigError, SimulationFailure
 from slipgait.models.chain import PlanarChain, flight_mass_matrix
-from slipgait.models.layout import FLIGHT
+from slipgait.models.layout import FLIGHT, state_labels, touchdown_layout
 from slipgait.slip.model import Slip
 
 __all__ = [
@@ -483,6 +483,7 @@ class HoppingController:
                 t,
                 "the measured takeoff state has no ballistic flight back to the touchdown height",
                 np.concatenate((q, dq)),
+                state_labels(touchdown_layout(len(q))),
             )
         self._flight = _Flight(t0=t, plan=plan, dynamics=FlightDynamics(self.chain, plan))
         self._stance = None

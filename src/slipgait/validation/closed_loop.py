@@ -322,7 +322,7 @@ def landing_planner(base: HopProblem) -> Callable:
     from slipgait.control.flight import plan_flight
     from slipgait.engines import get_engine
     from slipgait.hybrid.guards import GS_PLAN_END
-    from slipgait.models.layout import FLIGHT
+    from slipgait.models.layout import FLIGHT, state_labels, touchdown_layout
 
     engine = get_engine(base.options.engine)
     chain = base.chain
@@ -347,15 +347,17 @@ def landing_planner(base: HopProblem) -> Callable:
             pl = plan_flight(chain, q, dq, tq, tdq, profile, flight_time, off)
             if pl is None:
                 raise SimulationFailure(
-                    "no_flight", "flight", 0.0, "no ballistic flight", np.r_[q, dq]
-                )
+                    "no_flight", "flight", 0.0, "no ballistic flight", np.r_[q, dq],
+                    state_labels(touchdown_layout(len(q))),
+                )  # fmt: skip
             raw = engine.integrate(
                 problem, engine.flight_model(problem, pl), GS_PLAN_END, 0.0, y0, pl.duration
             )
             if raw.status != 0:
                 raise SimulationFailure(
-                    "no_landing", "flight", 0.0, "the flight to the plan's end failed", y0
-                )
+                    "no_landing", "flight", 0.0, "the flight to the plan's end failed", y0,
+                    state_labels(FLIGHT),
+                )  # fmt: skip
             y = raw.y[:, -1]
             height = y[FLIGHT.foot][1] + foot_height + v0[1] * pl.duration
             return np.concatenate(([height], y[FLIGHT.foot_v] - want_v)), pl.duration
@@ -385,6 +387,7 @@ def landing_planner(base: HopProblem) -> Callable:
                 f"no flight plan lands the foot at ({vx:g}, {-speed:g}) m/s (miss "
                 f"{np.max(np.abs(f)):.2g} m, m/s)",
                 np.r_[q, dq],
+                state_labels(touchdown_layout(len(q))),
             )
         tdq, _ = trial(z)
         return np.concatenate((tq, tdq)), tf
