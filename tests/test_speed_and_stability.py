@@ -141,10 +141,12 @@ def test_measured_decay_matches_the_closed_loop_multipliers(default_loop, sign):
     _, loop, fb = default_loop
     lam = float(np.max(np.abs(fb.closed_loop)))
     dx = np.zeros(6)
-    dx[3] = sign * 1e-4
+    dx[3] = sign * 1e-3
     d = _deviations(loop, fb, dx, 10)
-    rate = float(np.exp(np.mean(np.diff(np.log(d[2:9])))))
-    # the slowest mode dominates after two hops; 25 %: the faster modes and the nonlinearity
+    # hops 2..6: the slowest mode dominates after two hops, and the deviation (>= 1e-7) is
+    # well above the floor set by the loop's fixed point (solved to 1e-9), which hops 8, 9
+    # reach; 25 %: the faster modes and the nonlinearity
+    rate = float(np.exp(np.mean(np.diff(np.log(d[2:7])))))
     assert abs(rate - lam) <= 0.25 * lam
     assert d[-1] < 1e-3 * d[0]
 
@@ -163,7 +165,13 @@ def test_noisy_run_keeps_hopping(default_loop):
     # every hop passes the core checks: tracking, ground force against the SLIP's
     assert max(r["max_tracking_error_m"] for r in devs) <= 1e-7
     assert max(r["max_grf_error_N"] for r in devs) <= 1e-4
-    assert max(r["deviation"] for r in devs) < 0.5
+    dev = np.array([r["deviation"] for r in devs])
+    # near the gait the deviation stays at the noise's own size (sqrt(3) 1e-2 rad/s per hop;
+    # measured median 0.025) ...
+    assert np.median(dev) < 0.05
+    # ... and the few hops that noise pushes beyond FAR_THRESHOLD come back on the gentle gain
+    # (measured at most 0.78 over 300 hops, seed 3)
+    assert dev.max() < 1.5
 
 
 def _fd(fun, x, j, h):
@@ -291,3 +299,86 @@ def test_a_step_up_the_foot_never_clears_trips():
     with pytest.raises(SimulationFailure) as err:
         get_engine("fast").hop(replace(base, ground_height=0.01))
     assert err.value.kind == "foot_trips"
+
+
+# ------------------------------------------------ robustness of the feedback (issue 12's bars)
+def test_planned_loop_leaves_out_the_inert_inputs(default_loop):
+    """With a planned landing the target rates and the flight time are re-solved at every
+    takeoff: their columns of B vanish, so the design leaves them out."""
+    from slipgait.analysis.stabilize import PLANNED_INPUTS, linearize
+
+    _, loop, fb = default_loop
+    _, b = linearize(loop, ("target_dtheta1", "target_dtheta2", "flight_time"))
+    _, b_used = linearize(loop, PLANNED_INPUTS)
+    # 1e-9 of the used inputs' columns: the re-solved landing lands at the same point to 1e-12
+    assert np.max(np.abs(b)) <= 1e-9 * np.max(np.abs(b_used))
+    assert fb.inputs == PLANNED_INPUTS
+
+
+@pytest.fixture(scope="module")
+def fast_loop(fast_gait):
+    loop = controlled(fast_gait, 0.02)
+    return loop, design_feedback(loop)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("which", ["default", "1.0 m/s"])
+@pytest.mark.parametrize("entry", [3, 4, 5])
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_recovers_from_ten_percent_of_a_touchdown_rate(default_loop, fast_loop, which, entry,
+                                                       sign):  # fmt: skip
+    """+-10 % of each touchdown rate (issue 12): 30 hops, no failure, back on the gait."""
+    loop, fb = (default_loop[1], default_loop[2]) if which == "default" else fast_loop
+    dx = np.zeros(6)
+    dx[entry] = 0.1 * sign * loop.nominal[entry]
+    d = _deviations(loop, fb, dx, 30)
+    assert len(d) == 30
+    # recovered: the issue's 1e-3; measured 1e-11..3e-8 (the closed loop contracts by <= 0.3
+    # per hop once near, down to the landing solver's 1e-12)
+    assert d[-1] < 1e-6
+    assert max(abs(m) for m in fb.closed_loop) <= 0.5
+
+
+def test_planned_landing_lifts_a_swing_that_would_scuff(fast_loop, monkeypatch):
+    """A disturbed 1.0 m/s hop (torso pitched back 0.12 rad, the landing commanded at rest)
+    whose plan takes the foot 6 mm through the ground mid-swing: the planned landing lifts
+    the swing (quintic offsets) and the foot lands where the plan ends."""
+    import slipgait.hybrid.engine as hybrid_engine
+    from slipgait.analysis.stabilize import PLANNED_INPUTS, hop_problem
+
+    loop, _ = fast_loop
+    x = loop.nominal + np.array([0.0141, -0.0082, -0.1156, -0.3326, 0.6612, -0.7812])
+    u = dict(zip(PLANNED_INPUTS, (0.01, -0.019, -0.085, -0.015, 0.075, -0.176), strict=True))
+    problem = hop_problem(loop, x, u)
+    engine = get_engine("fast")
+    hop = engine.hop(problem)
+    # the plan's end within 1e-6 s (the landing is solved to 1e-12 m, m/s)
+    assert abs(hop.residual["touchdown_time_minus_plan_s"]) <= 1e-6
+    assert hop.problem.profile.kind == "quintic" and any(hop.problem.profile.early)
+    monkeypatch.setattr(hybrid_engine, "CLEARANCE_ROUNDS", 0)
+    unlifted = engine.hop(problem)
+    assert unlifted.residual["touchdown_time_minus_plan_s"] < -1e-3  # it scuffs without
+
+
+def test_a_run_reusing_landing_jacobians_is_reproducible(default_loop):
+    """Within a run each planned landing starts from the previous one's Jacobian: the run is
+    the same whatever ran before it, and each hop agrees with a hop solved afresh."""
+    _, loop, fb = default_loop
+    problem = replace(
+        loop.gait.problem, flight_time=None, touchdown=TouchdownState.from_vector(loop.nominal)
+    )
+    runs = []
+    for _ in range(2):
+        hops, failure = simulate_hops_until_failure(
+            problem, 8, feedback=fb, disturbances=Disturbances(1e-3, 1e-2, seed=5)
+        )
+        assert failure is None
+        runs.append(np.array([h.next_touchdown["dtheta"] for h in hops]))
+    np.testing.assert_array_equal(runs[0], runs[1])
+    engine = get_engine("fast")
+    for h in hops[3:6]:
+        fresh = engine.hop(h.problem)  # outside a run: a fresh Jacobian
+        # 1e-9: both landings are solved to 1e-12 m and m/s; the stance amplifies little
+        np.testing.assert_allclose(
+            fresh.next_touchdown["dtheta"], h.next_touchdown["dtheta"], atol=1e-9
+        )

@@ -2,8 +2,8 @@ r"""Designing the hop-to-hop feedback: the linearized map with inputs, LQR or de
 
 The controlled hop-to-hop map takes the touchdown state ``x_k`` (angles and rates after the
 foot has stopped, 6 numbers) and the inputs ``u_k`` of :mod:`slipgait.control.stabilizer`
-(the flight plan's target offsets, a flight-time offset, the stance's k/m change) to the next
-touchdown state::
+(with a planned landing :data:`PLANNED_INPUTS`: the touchdown posture, the stance's k/m and
+rest-length preload, the foot's landing velocity) to the next touchdown state::
 
     x_{k+1} = P(x_k, u_k),        P(x*, 0) = x*  (the periodic gait)
     x_{k+1} - x* ~ A (x_k - x*) + B u_k
@@ -15,8 +15,10 @@ lands at rest the event-based touchdown is not, see the README).  The feedback
 ``u_k = -K (x_k - x*)`` makes the closed loop ``A - B K``:
 
 * ``method = "lqr"`` (default): ``K`` of the discrete LQR (``control.dlqr``) with
-  ``Q = diag(1 / s_x^2)`` (s_x: 0.01 rad, 0.1 rad/s) and ``R = rho diag(1 / s_u^2)`` (s_u the
-  inputs' limits; ``rho`` = :data:`DEFAULT_RHO`): small gains where the deviation allows;
+  ``Q = diag(1 / s_x^2)`` (s_x: 0.01 rad for shank and thigh, 0.002 rad for the torso, 0.1
+  rad/s) and ``R = rho diag(1 / s_u^2)`` (s_u the inputs' limits; ``rho`` =
+  :data:`DEFAULT_RHO`): small gains where the deviation allows; beyond
+  :data:`FAR_THRESHOLD` the gentler gain of ``rho`` = :data:`FAR_RHO`;
 * ``method = "deadbeat"``: ``K = B^+ A`` (least squares): with ``B`` of full row rank (six
   independent inputs) ``A - B K = 0``, every deviation removed in one hop (to first order).
 
@@ -34,11 +36,11 @@ import numpy as np
 
 from slipgait.analysis.periodic import GaitSolveFailure, PeriodicGait, solve_equations
 from slipgait.control.flight import DEFAULT_HOLD_TIME
-from slipgait.control.stabilizer import INPUT_LIMITS, INPUTS, HopFeedback
+from slipgait.control.stabilizer import INPUT_LIMITS, INPUTS, HopFeedback, hop_command
 from slipgait.engines import get_engine
 from slipgait.errors import ConfigError, SimulationFailure
 from slipgait.hybrid.engine import problem_at
-from slipgait.hybrid.problem import TouchdownState
+from slipgait.hybrid.problem import HopProblem, TouchdownState
 from slipgait.models.layout import FLIGHT, stance_layout
 from slipgait.schema import one_of, option, validate, within
 
@@ -46,9 +48,13 @@ __all__ = [
     "ControlOptions",
     "METHODS",
     "DEFAULT_RHO",
+    "FAR_RHO",
+    "PLANNED_INPUTS",
+    "AT_REST_INPUTS",
     "ControlledGait",
     "controlled",
     "controlled_map",
+    "hop_problem",
     "linearize",
     "design_feedback",
 ]
@@ -56,13 +62,42 @@ __all__ = [
 METHODS = ("lqr", "deadbeat")
 DEFAULT_RHO = 1.0
 """Weight of the inputs against the state deviations in the LQR cost (near the gait)."""
-FAR_RHO = 100.0
-"""The same for large deviations: gentler gains, a wider basin (measured: README)."""
+FAR_RHO = 1000.0
+"""The same for large deviations: gentler gains, a wider basin (measured with
+``benchmarks/sustained.py``, 2026-12-15: with 100 the default gait recovered from 3 of the six
++-10 % rate perturbations, with 1000 from all six)."""
+PLANNED_INPUTS = (
+    "target_theta1",
+    "target_theta2",
+    "stiffness",
+    "rest_length",
+    "landing_vx",
+    "landing_vy",
+)
+"""The inputs of a loop with a planned landing: the touchdown posture, the stance's k/m and
+preload, the landing velocity.  The flight plan's target rates and its flight time are
+re-solved at every takeoff by the planned landing (their columns of ``B``, measured at the
+default gait, 0.5 and 1.0 m/s, are exactly zero: inert), so they are left out."""
+AT_REST_INPUTS = (
+    "target_theta1",
+    "target_theta2",
+    "target_dtheta1",
+    "target_dtheta2",
+    "flight_time",
+    "stiffness",
+    "rest_length",
+)
+"""The inputs of the paper's at-rest loop (no planned landing)."""
 FAR_THRESHOLD = 3.0
-"""Deviation (2-norm of the deviation over 0.01 rad, 0.1 rad/s per entry) beyond which the
+"""Deviation (2-norm of the deviation over :data:`_STATE_SCALE`, per entry) beyond which the
 gentle gains act."""
-_STATE_SCALE = np.array([0.01, 0.01, 0.01, 0.1, 0.1, 0.1])
-"""rad, rad/s: deviations of about equal concern in the LQR cost."""
+_STATE_SCALE = np.array([0.01, 0.01, 0.002, 0.1, 0.1, 0.1])
+"""rad, rad/s: deviations of about equal concern in the LQR cost.  The torso's angle weighs
+25 times more than the other angles: it is the state the inputs reach only through the
+centroidal angular momentum (the impact's), over two hops, and every large-perturbation
+failure measured with 0.01 rad was the torso pitching back over a few hops (2026-12-15,
+``benchmarks/sustained.py``: 16 of the 18 +-10 % rate perturbations recovered with 0.01 rad,
+18 with 0.002 rad; 0.005, 0.003 and 0.001 rad: 16, 17, 17)."""
 
 
 @dataclass(frozen=True)
@@ -140,31 +175,31 @@ class ControlledGait:
 
 
 def _adjusted_problem(gait: PeriodicGait, x, target, base: dict, adj: dict):
+    """The hop from touchdown state ``x`` with the nominal inputs ``base`` plus ``adj``, by the
+    simulation's own rule (:func:`slipgait.control.stabilizer.hop_command`)."""
     problem = gait.problem
-    n = problem.chain.n
-    tq = np.array(target[:n], dtype=float)
-    tdq = np.array(target[n:], dtype=float)
-    for j in range(n - 1):
-        tq[j] += adj.get(f"target_theta{j + 1}", 0.0)
-        tdq[j] += adj.get(f"target_dtheta{j + 1}", 0.0)
-
-    def total(name):
-        return base.get(name, 0.0) + adj.get(name, 0.0)
-
-    planned = "landing_vy" in base
+    cmd = hop_command(target, base, adj, problem.profile)
     return problem_at(
         replace(
             problem,
-            stiffness_per_mass=problem.stiffness_per_mass * (1.0 + total("stiffness")),
-            flight_time_offset=total("flight_time"),
-            rest_length_scale=1.0 + total("rest_length"),
-            landing_speed=max(total("landing_vy"), 0.0) if planned else None,
-            landing_vx=total("landing_vx") if planned else 0.0,
+            stiffness_per_mass=problem.stiffness_per_mass * cmd.stiffness_scale,
+            flight_time_offset=cmd.flight_time_offset,
+            rest_length_scale=cmd.rest_length_scale,
+            landing_speed=cmd.landing_speed,
+            landing_vx=cmd.landing_vx,
+            profile=cmd.profile,
         ),
         TouchdownState.from_vector(x),
-        TouchdownState(tuple(tq), tuple(tdq)),
+        TouchdownState(tuple(cmd.target_q), tuple(cmd.target_dq)),
         None,
     )
+
+
+def hop_problem(loop: ControlledGait, x: np.ndarray, adjustments: dict) -> HopProblem:
+    """The :class:`HopProblem` of the loop's hop from touchdown state ``x`` with the inputs
+    ``adjustments`` (names of :data:`~slipgait.control.stabilizer.INPUTS`) added to the
+    loop's nominal ones: what :func:`controlled_map` and a closed-loop run simulate."""
+    return _adjusted_problem(loop.gait, x, loop.target, loop.base, adjustments)
 
 
 def controlled_map(
@@ -328,8 +363,7 @@ def design_feedback(
     ``closed_loop`` are the multipliers of ``A`` and ``A - B K``, by decreasing magnitude."""
     loop = gait if isinstance(gait, ControlledGait) else controlled(gait)
     if inputs is None:  # the landing inputs exist with a planned landing only
-        planned = loop.landing_speed is not None
-        inputs = tuple(n for n in INPUTS if planned or not n.startswith("landing"))
+        inputs = PLANNED_INPUTS if loop.landing_speed is not None else AT_REST_INPUTS
     if method not in METHODS:
         raise ConfigError("control.method", f"expected one of {METHODS}, got {method!r}")
     bad = [name for name in inputs if name not in INPUTS]

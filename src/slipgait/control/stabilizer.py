@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["INPUTS", "INPUT_LIMITS", "HopCommand", "HopFeedback"]
+__all__ = ["INPUTS", "INPUT_LIMITS", "HopCommand", "HopFeedback", "hop_command"]
 
 INPUTS = (
     "target_theta1",
@@ -56,11 +56,44 @@ INPUT_LIMITS = {
     "flight_time": 0.02,
     "stiffness": 0.3,
     "rest_length": 0.03,
-    "landing_vx": 0.1,
-    "landing_vy": 0.1,
+    "landing_vx": 0.3,
+    "landing_vy": 0.3,
 }
-"""Largest |adjustment| per input (rad, rad/s, s, 1): beyond the linear range a larger command
-would only drive the robot further from the gait."""
+"""Largest |adjustment| per input (rad, rad/s, s, 1, m/s): beyond the linear range a larger
+command would only drive the robot further from the gait.  The landing velocity's 0.3 m/s
+(a foot landing at most ~0.3 m/s faster than planned, against a CoM that comes down at
+0.5-0.7 m/s) was measured: 0.1 m/s cannot remove the energy of a 10 % rate perturbation
+within the hops the torso allows (``benchmarks/sustained.py``)."""
+
+
+def hop_command(target, base: dict, adj: dict, profile=None) -> HopCommand:
+    """The command for the nominal flight-plan ``target`` (theta, dtheta), the nominal scalar
+    inputs ``base`` and the ``adj``-ustments (names of :data:`INPUTS`): the one rule by which
+    a feedback's inputs become a hop's parameters (the simulation and the design's
+    linearization both use it)."""
+    target = np.asarray(target, dtype=float)
+    n = target.size // 2
+    tq = target[:n].copy()
+    tdq = target[n:].copy()
+    for j in range(n - 1):
+        tq[j] += adj.get(f"target_theta{j + 1}", 0.0)
+        tdq[j] += adj.get(f"target_dtheta{j + 1}", 0.0)
+
+    def total(name):
+        return base.get(name, 0.0) + adj.get(name, 0.0)
+
+    planned = "landing_vy" in base
+    return HopCommand(
+        tq,
+        tdq,
+        flight_time_offset=total("flight_time"),
+        stiffness_scale=1.0 + total("stiffness"),
+        rest_length_scale=1.0 + total("rest_length"),
+        landing_vx=total("landing_vx") if planned else 0.0,
+        landing_speed=max(total("landing_vy"), 0.0) if planned else None,
+        profile=profile,
+        adjustments=adj,
+    )
 
 
 @dataclass(frozen=True)
@@ -152,29 +185,7 @@ class HopFeedback:
 
     def command(self, x: np.ndarray) -> HopCommand:
         """The :class:`HopCommand` for the hop that starts at touchdown state ``x``: the
-        nominal target (the gait's touchdown posture) with the adjustments."""
-        adj = self.adjustments(x)
-        n = self.nominal.size // 2
-        base = self.nominal if self.target is None else np.asarray(self.target, dtype=float)
-        tq = base[:n].copy()
-        tdq = base[n:].copy()
-        for j in range(n - 1):
-            tq[j] += adj.get(f"target_theta{j + 1}", 0.0)
-            tdq[j] += adj.get(f"target_dtheta{j + 1}", 0.0)
-        b = self.base
-
-        def total(name):
-            return b.get(name, 0.0) + adj.get(name, 0.0)
-
-        planned = "landing_vy" in b
-        return HopCommand(
-            tq,
-            tdq,
-            flight_time_offset=total("flight_time"),
-            stiffness_scale=1.0 + total("stiffness"),
-            rest_length_scale=1.0 + total("rest_length"),
-            landing_vx=total("landing_vx") if planned else 0.0,
-            landing_speed=max(total("landing_vy"), 0.0) if planned else None,
-            profile=self.profile,
-            adjustments=adj,
-        )
+        nominal target (the gait's touchdown posture) with the adjustments
+        (:func:`hop_command`)."""
+        base = self.nominal if self.target is None else self.target
+        return hop_command(base, self.base, self.adjustments(x), self.profile)

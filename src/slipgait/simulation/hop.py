@@ -230,10 +230,17 @@ def simulate_hops_until_failure(
     pushes and ground steps (:class:`Disturbances`).  ``on_hop(k, hop, record)`` is called
     after each hop with its :func:`hop_record` (when given, the records are computed);
     ``keep(k)`` says which hops to return (default: all; a long run keeps a few and streams
-    the records).
+    the records).  The hops of one run plan their landings from each other's Jacobian
+    (:meth:`~slipgait.hybrid.engine.Engine.reusing_landing_jacobian`); a run is reproducible,
+    whatever ran before it.
     """
     if hops < 1:
         raise ConfigError("--hops", f"must be at least 1, got {hops}")
+    with get_engine(problem.options.engine).reusing_landing_jacobian():
+        return _hops_until_failure(problem, hops, target, feedback, disturbances, on_hop, keep)
+
+
+def _hops_until_failure(problem, hops, target, feedback, disturbances, on_hop, keep):
     chain = problem.chain
     target = problem.flight_target if target is None else target
     dist = disturbances or Disturbances()
