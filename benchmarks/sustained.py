@@ -9,14 +9,19 @@ At the default gait, 0.5 m/s and 1.0 m/s (the gait library's), with the planned 
 LQR feedback of ``slipgait hop --stabilize`` (``[control]`` defaults):
 
 * the closed loop's multipliers (linearized map) and the decay per hop measured in simulation
-  from +-1e-4 rad/s perturbations of each touchdown rate (the geometric mean of the deviation
-  ratios over hops 2..8);
+  from +-1e-3 rad/s perturbations of each touchdown rate (the geometric mean of the deviation
+  ratios over hops 2..6: later hops reach the floor of the loop's fixed point, solved to 1e-9);
 * 1,000 hops with touchdown noise 1e-3 rad and 1e-2 rad/s (seed 1): hops completed, the largest
   deviation, the time per hop (this machine; with the per-hop records of hops.csv);
-* +-10 % of each touchdown rate, and +-5 mm ground steps at hop 3: hops completed of 30;
+* +-10 % of each touchdown rate, and +-5 mm ground steps at hop 3: hops completed of 30, the
+  failure, the final deviation (recovered: 30 hops and a final deviation below 1e-3);
+* the default gait's speed with more swing clearance (``find_gait(request=GaitRequest(speed,
+  clearance=0.012))``): the +-5 mm steps again (the default gait's foot rises 6.6 mm);
 * the largest perturbation of each entry recovered, both signs, closed loop and open loop;
 * a 2-D slice (dtheta1 x dtheta3) of the basin at 0.5 m/s, closed vs open loop (figure);
-* the speed schedule 0.2:20, 1.0:40, 0.2:20.
+* the speed schedule 0.2:20, 1.0:40, 0.2:20 (``slipgait hop --speed-schedule``'s gains
+  scheduled over the gait library, ramp ``jobs.hop.RAMP_RATE``): hops completed, the failure,
+  the largest speed reached, the largest deviation.
 
 The README's "Sustained hopping" numbers come from this script (its JSON output).
 """
@@ -25,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import sys
 import time
@@ -35,12 +41,13 @@ from pathlib import Path
 import numpy as np
 
 from slipgait.analysis.basin import largest_recovered, slice_2d
+from slipgait.analysis.gaits import GaitRequest, gait_metrics_of
 from slipgait.analysis.library import find_gait
 from slipgait.analysis.periodic import find_periodic_gait
 from slipgait.analysis.stabilize import ControlOptions
 from slipgait.hybrid.problem import TouchdownState
 from slipgait.io.config import default_config
-from slipgait.jobs.hop import _feedback_for
+from slipgait.jobs.hop import RAMP_RATE, _feedback_for, _scheduled_feedback, parse_schedule
 from slipgait.simulation.hop import Disturbances, simulate_hops_until_failure
 
 LABELS = ("theta1", "theta2", "theta3", "dtheta1", "dtheta2", "dtheta3")
@@ -57,6 +64,66 @@ def _run(loop, fb, x0, hops, dist=None):
     return devs, failure, time.perf_counter() - t
 
 
+def ground_steps(loop, fb) -> dict:
+    steps = {}
+    for h in (0.005, -0.005):
+        devs, failure, _ = _run(loop, fb, loop.nominal, 30, Disturbances(steps={3: h}))
+        steps[f"{h * 1000:+.0f} mm"] = {
+            "completed": len(devs),
+            "failure": None if failure is None else failure.kind,
+            "failure_hop": None if failure is None else failure.hop,
+            "final_deviation": float(devs[-1]) if devs else None,
+        }
+    return steps
+
+
+def measure_clearance_gait(gait, clearance: float = 0.012) -> dict:
+    """The +-5 mm steps on a gait of the default gait's speed with more swing clearance."""
+    speed = float(gait.metrics["speed"])
+    g = find_gait(request=GaitRequest(speed=speed, clearance=clearance))
+    loop, fb = _feedback_for(g, ControlOptions())
+    return {
+        "speed_m_s": float(g.metrics["speed"]),
+        "clearance_required_m": clearance,
+        "mid_clearance_m": float(g.metrics["mid_clearance"]),
+        "closed_loop_multipliers_abs": np.abs(fb.closed_loop).tolist(),
+        "ground_steps": ground_steps(loop, fb),
+    }
+
+
+def measure_schedule(text: str = "0.2:20,1.0:40,0.2:20") -> dict:
+    """The speed schedule as ``slipgait hop --speed-schedule`` runs it."""
+    schedule = parse_schedule(text)
+    config = default_config()
+    config = replace(config, request=replace(config.request, speed=schedule[0][0]))
+    gait = find_gait(base=config.problem, request=config.request)
+    loop, fb = _feedback_for(gait, config.control)
+    at = _scheduled_feedback(config, schedule, loop, fb)
+    records = []
+    problem = replace(
+        gait.problem, flight_time=None, touchdown=TouchdownState.from_vector(loop.nominal)
+    )
+    t = time.perf_counter()
+    _, failure = simulate_hops_until_failure(
+        problem, len(at.speeds), feedback=at, on_hop=lambda k, h, r: records.append(r),
+        keep=lambda k: False,
+    )  # fmt: skip
+    speeds = [r["speed_m_s"] for r in records]
+    return {
+        "schedule": text,
+        "ramp_m_s_per_hop": RAMP_RATE,
+        "hops": len(at.speeds),
+        "completed": len(records),
+        "failure": None if failure is None else str(failure),
+        "largest_scheduled_speed_m_s": float(np.max(at.speeds)),
+        "largest_speed_reached_m_s": float(max(speeds)) if speeds else None,
+        "speed_per_hop_m_s": speeds,
+        "scheduled_speed_per_hop_m_s": at.speeds.tolist(),
+        "max_deviation": float(max(r["deviation"] for r in records)) if records else None,
+        "seconds": time.perf_counter() - t,
+    }
+
+
 def measure_gait(label, gait, quick: bool) -> dict:
     loop, fb = _feedback_for(gait, ControlOptions())
     out = {
@@ -71,9 +138,9 @@ def measure_gait(label, gait, quick: bool) -> dict:
     for j in (3, 4, 5):
         for sign in (1, -1):
             x = loop.nominal.copy()
-            x[j] += sign * 1e-4
+            x[j] += sign * 1e-3
             devs, failure, _ = _run(loop, fb, x, 10)
-            d = np.array(devs[2:9])
+            d = np.array(devs[2:7])
             rate = float(np.exp(np.mean(np.diff(np.log(d))))) if failure is None else None
             decay[f"{LABELS[j]}{'+' if sign > 0 else '-'}"] = rate
     out["measured_decay_per_hop"] = decay
@@ -96,18 +163,11 @@ def measure_gait(label, gait, quick: bool) -> dict:
             big[f"{LABELS[j]} {'+' if sign > 0 else '-'}10%"] = {
                 "completed": len(devs),
                 "failure": None if failure is None else failure.kind,
+                "failure_hop": None if failure is None else failure.hop,
                 "final_deviation": float(devs[-1]) if devs else None,
             }
     out["rate_perturbations"] = big
-    steps = {}
-    for h in (0.005, -0.005):
-        devs, failure, _ = _run(loop, fb, loop.nominal, 30, Disturbances(steps={3: h}))
-        steps[f"{h * 1000:+.0f} mm"] = {
-            "completed": len(devs),
-            "failure": None if failure is None else failure.kind,
-            "final_deviation": float(devs[-1]) if devs else None,
-        }
-    out["ground_steps"] = steps
+    out["ground_steps"] = ground_steps(loop, fb)
     if not quick:
         rec = {}
         for j in range(6):
@@ -137,8 +197,6 @@ def main() -> int:
     results = []
     for label, gait in gaits:
         if gait.metrics is None:
-            from slipgait.analysis.gaits import gait_metrics_of
-
             gait = replace(gait, metrics=gait_metrics_of(gait.problem))
         r = measure_gait(label, gait, args.quick)
         print(json.dumps({k: v for k, v in r.items() if k != "_loop"}, indent=1), flush=True)
@@ -165,11 +223,19 @@ def main() -> int:
         print(f"wrote {args.figure}")
     for r in results:
         r.pop("_loop")
+    default_gait = find_periodic_gait(default_config().problem)
+    default_gait = replace(default_gait, metrics=gait_metrics_of(default_gait.problem))
+    clearance = measure_clearance_gait(default_gait)
+    print(json.dumps({"clearance_gait": clearance}, indent=1), flush=True)
+    schedule = measure_schedule()
+    print(json.dumps({k: v for k, v in schedule.items() if "per_hop" not in k}, indent=1))
     record = {
         "date_utc": datetime.now(UTC).strftime("%Y-%m-%d %H:%M"),
-        "machine": platform.processor() or platform.machine(),
+        "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
         "quick": args.quick,
         "gaits": results,
+        "default_speed_more_clearance": clearance,
+        "speed_schedule": schedule,
     }
     if args.json:
         Path(args.json).write_text(json.dumps(record, indent=2) + "\n")

@@ -49,6 +49,7 @@ __all__ = [
     "METHODS",
     "DEFAULT_RHO",
     "FAR_RHO",
+    "DEFAULT_LANDING_SPEED",
     "PLANNED_INPUTS",
     "AT_REST_INPUTS",
     "ControlledGait",
@@ -76,8 +77,9 @@ PLANNED_INPUTS = (
 )
 """The inputs of a loop with a planned landing: the touchdown posture, the stance's k/m and
 preload, the landing velocity.  The flight plan's target rates and its flight time are
-re-solved at every takeoff by the planned landing (their columns of ``B``, measured at the
-default gait, 0.5 and 1.0 m/s, are exactly zero: inert), so they are left out."""
+re-solved at every takeoff by the planned landing (their columns of ``B`` vanish to the
+landing solver's tolerance, measured at the default gait: at most 2e-8 of the used inputs'
+columns: inert), so they are left out."""
 AT_REST_INPUTS = (
     "target_theta1",
     "target_theta2",
@@ -88,6 +90,12 @@ AT_REST_INPUTS = (
     "rest_length",
 )
 """The inputs of the paper's at-rest loop (no planned landing)."""
+DEFAULT_LANDING_SPEED = 0.1
+"""m/s: the planned landing's downward foot speed (``[control] landing_speed``).  The
+feedback's energy input through the impact, ``landing_vy``, can lower the landing speed only
+down to 0: at 0.02 m/s a loop that must gain energy (a speed schedule's ramp up) had no
+authority left, and the ramp 0.2 -> 1.0 m/s fell at hop 38; at 0.08-0.1 m/s it completes
+(measured 2026-12-15, ``benchmarks/sustained.py``; 0.12-0.2 m/s fell again)."""
 FAR_THRESHOLD = 3.0
 """Deviation (2-norm of the deviation over :data:`_STATE_SCALE`, per entry) beyond which the
 gentle gains act."""
@@ -116,7 +124,7 @@ class ControlOptions:
         check=one_of(*METHODS),
     )
     landing_speed: float = option(
-        0.02,
+        DEFAULT_LANDING_SPEED,
         unit="m/s",
         doc="planned landing: the foot meets the ground where the plan ends, moving down at "
         "this speed (0: at rest)",
@@ -202,15 +210,12 @@ def hop_problem(loop: ControlledGait, x: np.ndarray, adjustments: dict) -> HopPr
     return _adjusted_problem(loop.gait, x, loop.target, loop.base, adjustments)
 
 
-def controlled_map(
-    controlled: ControlledGait, x: np.ndarray, u: np.ndarray, inputs=INPUTS
-) -> tuple[np.ndarray, float]:
-    """The next touchdown state (after the impact) from touchdown state ``x`` (theta, dtheta)
-    with the inputs ``u`` (named by ``inputs``) added to the loop's nominal ones, on the
-    loop's section (plan end, or the event: the same with a planned landing); and the
-    kinetic energy the impact took (J)."""
+def _plan_end_hop(loop: ControlledGait, x, u, inputs):
+    """The hop of :func:`controlled_map` from ``x`` with the inputs ``u``: the next touchdown
+    state (after the impact), the impact's energy loss (J), and the hop's speed (the foot's
+    displacement over the cycle time, m/s) and apex rise (``v_y^2 / 2 g`` at takeoff, m)."""
     adj = dict(zip(inputs, np.asarray(u, dtype=float), strict=True))
-    problem = _adjusted_problem(controlled.gait, x, controlled.target, controlled.base, adj)
+    problem = _adjusted_problem(loop.gait, x, loop.target, loop.base, adj)
     engine = get_engine(problem.options.engine)
     st = stance_layout(problem.chain.n)
     stance, _ = engine.stance(problem)
@@ -222,7 +227,21 @@ def controlled_map(
     ch = problem.chain
     dq_plus, _ = ch.foot_impact(q, dq, v)
     loss = ch.kinetic_energy(q, dq, v) - ch.kinetic_energy(q, dq_plus)
-    return np.concatenate((q, dq_plus)), float(loss)
+    speed = float(y[FLIGHT.foot][0]) / (stance.t1 + plan.duration)
+    vy_to = float(ch.com_velocity(y_to[st.q], y_to[st.dq])[1])
+    apex = 0.5 * max(vy_to, 0.0) ** 2 / ch.gravity
+    return np.concatenate((q, dq_plus)), float(loss), speed, apex
+
+
+def controlled_map(
+    controlled: ControlledGait, x: np.ndarray, u: np.ndarray, inputs=INPUTS
+) -> tuple[np.ndarray, float]:
+    """The next touchdown state (after the impact) from touchdown state ``x`` (theta, dtheta)
+    with the inputs ``u`` (named by ``inputs``) added to the loop's nominal ones, on the
+    loop's section (plan end, or the event: the same with a planned landing); and the
+    kinetic energy the impact took (J)."""
+    x_next, loss, _, _ = _plan_end_hop(controlled, x, u, inputs)
+    return x_next, loss
 
 
 def controlled(
@@ -238,6 +257,10 @@ def controlled(
     the stance returns the impact's energy) are solved for: the fixed point of the map, by
     Levenberg-Marquardt from the gait's touchdown state, or, with ``seed`` (the loop of a
     neighbouring gait), from the same offsets as the seed's: a continuous branch of loops.
+    The fixed point keeps the gait's speed and apex rise (two more conditions on the 6 + 2
+    unknowns, which the periodicity alone leaves a two-parameter family of loops: without them
+    the loop of the default gait, with a 0.02 m/s landing, hopped backward at -0.19 m/s
+    instead of the gait's +0.109, measured 2026-12-15).
     With a planned landing the gait's flight profile holds the posture past the plan's end
     with ``hold_time`` (s, :mod:`slipgait.control.flight`; nothing before it changes)."""
     x_star = gait.touchdown.vector
@@ -261,13 +284,16 @@ def controlled(
         vx, pre = z[2 * n :] * scale
         return {**base, "landing_vx": float(vx), "rest_length": float(pre)}
 
+    # the gait's own speed and apex rise (its foot lands at rest where its plan ends)
+    _, _, speed0, apex0 = _plan_end_hop(ControlledGait(gait, x_star, x_star, {}), x_star, (), ())
+
     def fixed_point(z):
         try:
             c = ControlledGait(gait, z[: 2 * n], x_star, inputs_of(z))
-            x_next, _ = controlled_map(c, z[: 2 * n], np.zeros(0), ())
+            x_next, _, speed, apex = _plan_end_hop(c, z[: 2 * n], (), ())
         except ConfigError as exc:  # an input beyond its bounds: a failed trial point
             raise SimulationFailure("invalid_input", "solver", 0.0, str(exc)) from None
-        return x_next - z[: 2 * n]
+        return np.concatenate((x_next - z[: 2 * n], [speed - speed0, 10.0 * (apex - apex0)]))
 
     z0 = np.concatenate((x_star, [0.0, 0.0]))
     if seed is not None and seed.landing_speed == landing:  # continuation from a neighbour
@@ -275,7 +301,7 @@ def controlled(
         z0 = np.concatenate(
             (x_star + shift, np.array([seed.base["landing_vx"], seed.base["rest_length"]]) / scale)
         )
-    raw = solve_equations(fixed_point, z0, max_iterations=60, size=2 * n)
+    raw = solve_equations(fixed_point, z0, max_iterations=60, size=2 * n + 2)
     err = float(np.linalg.norm(fixed_point(raw.x)))
     if err > 1e-9:
         raise GaitSolveFailure(
