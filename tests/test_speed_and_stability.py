@@ -169,9 +169,9 @@ def test_noisy_run_keeps_hopping(default_loop):
     # near the gait the deviation stays at the noise's own size (sqrt(3) 1e-2 rad/s per hop;
     # measured median 0.025) ...
     assert np.median(dev) < 0.05
-    # ... and the few hops that noise pushes beyond FAR_THRESHOLD come back on the gentle gain
-    # (measured at most 1.24 over these 150 hops, 1.40 over 1,000 with seed 1)
-    assert dev.max() < 2.0
+    # ... and stays within 0.5 (measured at most 0.23 over these 150 hops and over 1,000 hops
+    # with seed 1)
+    assert dev.max() < 0.5
 
 
 def _fd(fun, x, j, h):

@@ -15,10 +15,9 @@ lands at rest the event-based touchdown is not, see the README).  The feedback
 ``u_k = -K (x_k - x*)`` makes the closed loop ``A - B K``:
 
 * ``method = "lqr"`` (default): ``K`` of the discrete LQR (``control.dlqr``) with
-  ``Q = diag(1 / s_x^2)`` (s_x: 0.01 rad for shank and thigh, 0.002 rad for the torso, 0.1
-  rad/s) and ``R = rho diag(1 / s_u^2)`` (s_u the inputs' limits; ``rho`` =
-  :data:`DEFAULT_RHO`): small gains where the deviation allows; beyond
-  :data:`FAR_THRESHOLD` the gentler gain of ``rho`` = :data:`FAR_RHO`;
+  ``Q = diag(1 / s_x^2)`` (s_x: 0.01 rad, 0.1 rad/s) and ``R = rho diag(1 / s_u^2)`` (s_u the
+  inputs' limits; ``rho`` = :data:`DEFAULT_RHO`): small gains where the deviation allows;
+  beyond :data:`FAR_THRESHOLD` the gentler gain of ``rho`` = :data:`FAR_RHO`;
 * ``method = "deadbeat"``: ``K = B^+ A`` (least squares): with ``B`` of full row rank (six
   independent inputs) ``A - B K = 0``, every deviation removed in one hop (to first order).
 
@@ -64,9 +63,9 @@ METHODS = ("lqr", "deadbeat")
 DEFAULT_RHO = 1.0
 """Weight of the inputs against the state deviations in the LQR cost (near the gait)."""
 FAR_RHO = 1000.0
-"""The same for large deviations: gentler gains, a wider basin (measured with
-``benchmarks/sustained.py``, 2026-12-15: with 100 the default gait recovered from 3 of the six
-+-10 % rate perturbations, with 1000 from all six)."""
+"""The same for large deviations: gentler gains, a wider basin (measured 2026-12-15 on the
++-10 % touchdown-rate perturbations of ``benchmarks/sustained.py`` at the default gait, 0.5 and
+1.0 m/s: 15 of the 18 recovered with 100, all 18 with 1000)."""
 PLANNED_INPUTS = (
     "target_theta1",
     "target_theta2",
@@ -93,19 +92,16 @@ AT_REST_INPUTS = (
 DEFAULT_LANDING_SPEED = 0.1
 """m/s: the planned landing's downward foot speed (``[control] landing_speed``).  The
 feedback's energy input through the impact, ``landing_vy``, can lower the landing speed only
-down to 0: at 0.02 m/s a loop that must gain energy (a speed schedule's ramp up) had no
-authority left, and the ramp 0.2 -> 1.0 m/s fell at hop 38; at 0.08-0.1 m/s it completes
-(measured 2026-12-15, ``benchmarks/sustained.py``; 0.12-0.2 m/s fell again)."""
+down to 0, so a small nominal speed leaves a loop that must gain energy (a speed schedule's
+ramp up) without that authority.  Measured 2026-12-15 (``benchmarks/sustained.py``): at
+0.02 m/s the schedule 0.2:20,1.0:40,0.2:20 fell at hop 41 and 14 of the 18 +-10 % rate
+perturbations recovered; at 0.08, 0.1, 0.12 and 0.15 m/s the schedule completed, and at 0.1
+all 18 recovered.  The cost: the impact takes 0.7-1.9 mJ per hop (the preload returns it)."""
 FAR_THRESHOLD = 3.0
 """Deviation (2-norm of the deviation over :data:`_STATE_SCALE`, per entry) beyond which the
 gentle gains act."""
-_STATE_SCALE = np.array([0.01, 0.01, 0.002, 0.1, 0.1, 0.1])
-"""rad, rad/s: deviations of about equal concern in the LQR cost.  The torso's angle weighs
-25 times more than the other angles: it is the state the inputs reach only through the
-centroidal angular momentum (the impact's), over two hops, and every large-perturbation
-failure measured with 0.01 rad was the torso pitching back over a few hops (2026-12-15,
-``benchmarks/sustained.py``: 16 of the 18 +-10 % rate perturbations recovered with 0.01 rad,
-18 with 0.002 rad; 0.005, 0.003 and 0.001 rad: 16, 17, 17)."""
+_STATE_SCALE = np.array([0.01, 0.01, 0.01, 0.1, 0.1, 0.1])
+"""rad, rad/s: deviations of about equal concern in the LQR cost."""
 
 
 @dataclass(frozen=True)

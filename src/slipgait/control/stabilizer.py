@@ -62,8 +62,10 @@ INPUT_LIMITS = {
 """Largest |adjustment| per input (rad, rad/s, s, 1, m/s): beyond the linear range a larger
 command would only drive the robot further from the gait.  The landing velocity's 0.3 m/s
 (a foot landing at most ~0.3 m/s faster than planned, against a CoM that comes down at
-0.5-0.7 m/s) was measured: 0.1 m/s cannot remove the energy of a 10 % rate perturbation
-within the hops the torso allows (``benchmarks/sustained.py``)."""
+0.5-0.7 m/s): with 0.1 m/s, 15 of the 18 +-10 % touchdown-rate perturbations of
+``benchmarks/sustained.py`` recovered, with 0.3 m/s all 18 (2026-12-15): the impact is the only
+input that removes energy (a preload only adds it), and a 10 % rate error changed the CoM's
+energy by 0.03 to 0.14 J there."""
 
 
 def hop_command(target, base: dict, adj: dict, profile=None) -> HopCommand:
