@@ -151,6 +151,26 @@ def test_measured_decay_matches_the_closed_loop_multipliers(default_loop, sign):
     assert d[-1] < 1e-3 * d[0]
 
 
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_simulated_deviation_follows_the_linearized_closed_loop(default_loop, sign):
+    """Hop by hop, the simulated deviation is the linearized closed loop's ``(A - B K)^k dx``
+    (a sharper check than a rate: the dominant multipliers can be a nearly repeated pair)."""
+    from slipgait.analysis.stabilize import linearize
+
+    _, loop, fb = default_loop
+    a, b = linearize(loop, fb.inputs)
+    dx = np.zeros(6)
+    dx[4] = sign * 1e-3
+    d = _deviations(loop, fb, dx, 8)
+    x, lin = dx.copy(), []
+    for _ in range(8):
+        lin.append(np.linalg.norm(x))
+        x = (a - b @ fb.gain) @ x
+    # 2 %: the nonlinearity of a 1e-3 rad/s deviation (measured agreement ~0.3 %); hops 0..7
+    # stay above the 1e-9 floor of the loop's fixed point
+    np.testing.assert_allclose(d, lin, rtol=0.02)
+
+
 def test_noisy_run_keeps_hopping(default_loop):
     _, loop, fb = default_loop
     problem = replace(

@@ -420,6 +420,7 @@ class Engine(ABC):
 
     _landing_reuse: bool = False
     _landing_jacobian: np.ndarray | None = None
+    _landing_z: np.ndarray | None = None
 
     @contextmanager
     def reusing_landing_jacobian(self):
@@ -428,11 +429,11 @@ class Engine(ABC):
         little, skip the finite differences.  Outside it (the design of a loop, its
         linearization) every landing is computed afresh, so that its result does not depend
         on what ran before."""
-        self._landing_reuse, self._landing_jacobian = True, None
+        self._landing_reuse, self._landing_jacobian, self._landing_z = True, None, None
         try:
             yield self
         finally:
-            self._landing_reuse, self._landing_jacobian = False, None
+            self._landing_reuse, self._landing_jacobian, self._landing_z = False, None, None
 
     def planned_landing(self, problem: HopProblem, q, dq, t0: float) -> HopProblem:
         """``problem`` with the flight time offset and the target shank and thigh rates that
@@ -494,6 +495,8 @@ class Engine(ABC):
                 )
 
             z = np.zeros(n)
+            if self._landing_reuse and self._landing_z is not None and profile is problem.profile:
+                z = self._landing_z.copy()
             f, dip = flight_end(z, profile)
             best = (float(np.max(np.abs(f))), z, f, dip)
             jac = self._landing_jacobian if self._landing_reuse else None
@@ -521,7 +524,7 @@ class Engine(ABC):
                 if float(np.max(np.abs(f))) < best[0]:
                     best = (float(np.max(np.abs(f))), z, f, dip)
             if self._landing_reuse and best[0] < LANDING_REUSE_MISS:
-                self._landing_jacobian = jac
+                self._landing_jacobian, self._landing_z = jac, best[1]
             return best
 
         profile = problem.profile
