@@ -537,6 +537,7 @@ def test_closed_loop_multipliers_on_request(tmp_path):
     loop is stable (the LQR of a stabilizable map), the open loop at 1 m/s is not (measured
     2.1), and the row's multipliers are those of that design for the row's gait."""
     from slipgait.analysis.library import gait_from_row
+    from slipgait.analysis.stabilize import ControlOptions
     from slipgait.design.run import run_study
     from slipgait.design.study import study_from_dict
 
@@ -553,7 +554,7 @@ def test_closed_loop_multipliers_on_request(tmp_path):
     for r in rows:
         assert r["stable_closed_loop"] is True and r["closed_loop_max_abs_multiplier"] < 1.0
         assert r["stable"] is False and r["max_abs_multiplier"] > 1.0
-        assert r["closed_loop_landing_speed_m_s"] == 0.02
+        assert r["closed_loop_landing_speed_m_s"] == ControlOptions().landing_speed
         mags = [abs(complex(r[f"closed_loop_multiplier{k}_re"], r[f"closed_loop_multiplier{k}_im"]))
                 for k in range(6)]  # fmt: skip
         # by decreasing magnitude (a conjugate pair's two magnitudes may differ in the last bit)
@@ -567,7 +568,7 @@ def test_closed_loop_multipliers_on_request(tmp_path):
     r = rows[1]
     problem, _ = apply_parameters(study.config.problem, {"torso.mass": r["torso.mass"]})
     gait = PeriodicGait(gait_from_row(problem, r), r["residual"], (), (), 0, 0, 0.0, None)
-    fb = design_feedback(controlled(gait, 0.02), far_rho=None)
+    fb = design_feedback(controlled(gait, r["closed_loop_landing_speed_m_s"]), far_rho=None)
     row_mult = [complex(r[f"closed_loop_multiplier{k}_re"], r[f"closed_loop_multiplier{k}_im"])
                 for k in range(6)]  # fmt: skip
     # the row's gait vector is stored exactly (float64), so the design repeats to round-off

@@ -345,9 +345,9 @@ def test_cli_bad_options_exit_2(tmp_path, capsys, extra, field):
 
 @pytest.fixture(scope="module")
 def loop_and_feedback(gait):
-    from slipgait.jobs.hop import _feedback_for
+    from slipgait.jobs.hop import feedback_for
 
-    return _feedback_for(gait, default_config().control)
+    return feedback_for(gait, default_config().control)
 
 
 def _takeoff_of(loop):

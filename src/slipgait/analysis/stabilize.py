@@ -2,8 +2,8 @@ r"""Designing the hop-to-hop feedback: the linearized map with inputs, LQR or de
 
 The controlled hop-to-hop map takes the touchdown state ``x_k`` (angles and rates after the
 foot has stopped, 6 numbers) and the inputs ``u_k`` of :mod:`slipgait.control.stabilizer`
-(the flight plan's target offsets, a flight-time offset, the stance's k/m change) to the next
-touchdown state::
+(with a planned landing :data:`PLANNED_INPUTS`: the touchdown posture, the stance's k/m and
+rest-length preload, the foot's landing velocity) to the next touchdown state::
 
     x_{k+1} = P(x_k, u_k),        P(x*, 0) = x*  (the periodic gait)
     x_{k+1} - x* ~ A (x_k - x*) + B u_k
@@ -17,6 +17,7 @@ lands at rest the event-based touchdown is not, see the README).  The feedback
 * ``method = "lqr"`` (default): ``K`` of the discrete LQR (``control.dlqr``) with
   ``Q = diag(1 / s_x^2)`` (s_x: 0.01 rad, 0.1 rad/s) and ``R = rho diag(1 / s_u^2)`` (s_u the
   inputs' limits; ``rho`` = :data:`DEFAULT_RHO`): small gains where the deviation allows;
+  beyond :data:`FAR_THRESHOLD` the gentler gain of ``rho`` = :data:`FAR_RHO`;
 * ``method = "deadbeat"``: ``K = B^+ A`` (least squares): with ``B`` of full row rank (six
   independent inputs) ``A - B K = 0``, every deviation removed in one hop (to first order).
 
@@ -34,11 +35,11 @@ import numpy as np
 
 from slipgait.analysis.periodic import GaitSolveFailure, PeriodicGait, solve_equations
 from slipgait.control.flight import DEFAULT_HOLD_TIME
-from slipgait.control.stabilizer import INPUT_LIMITS, INPUTS, HopFeedback
+from slipgait.control.stabilizer import INPUT_LIMITS, INPUTS, HopFeedback, hop_command
 from slipgait.engines import get_engine
 from slipgait.errors import ConfigError, SimulationFailure
 from slipgait.hybrid.engine import problem_at
-from slipgait.hybrid.problem import TouchdownState
+from slipgait.hybrid.problem import HopProblem, TouchdownState
 from slipgait.models.layout import FLIGHT, stance_layout, state_labels, touchdown_layout
 from slipgait.schema import one_of, option, validate, within
 
@@ -46,9 +47,14 @@ __all__ = [
     "ControlOptions",
     "METHODS",
     "DEFAULT_RHO",
+    "FAR_RHO",
+    "DEFAULT_LANDING_SPEED",
+    "PLANNED_INPUTS",
+    "AT_REST_INPUTS",
     "ControlledGait",
     "controlled",
     "controlled_map",
+    "hop_problem",
     "linearize",
     "design_feedback",
     "stabilizing_feedback",
@@ -58,15 +64,44 @@ __all__ = [
 METHODS = ("lqr", "deadbeat")
 DEFAULT_RHO = 1.0
 """Weight of the inputs against the state deviations in the LQR cost (near the gait)."""
-FAR_RHO = 100.0
-"""The same for large deviations: gentler gains, a wider basin (measured: README)."""
+FAR_RHO = 1000.0
+"""The same for large deviations: gentler gains, a wider basin (measured 2026-12-15 on the
++-10 % touchdown-rate perturbations of ``benchmarks/sustained.py`` at the default gait, 0.5 and
+1.0 m/s: 15 of the 18 recovered with 100, all 18 with 1000)."""
+PLANNED_INPUTS = (
+    "target_theta1",
+    "target_theta2",
+    "stiffness",
+    "rest_length",
+    "landing_vx",
+    "landing_vy",
+)
+"""The inputs of a loop with a planned landing: the touchdown posture, the stance's k/m and
+preload, the landing velocity.  The flight plan's target rates and its flight time are
+re-solved at every takeoff by the planned landing (their columns of ``B`` vanish to the
+landing solver's tolerance, measured at the default gait: at most 2e-8 of the used inputs'
+columns: inert), so they are left out."""
+AT_REST_INPUTS = (
+    "target_theta1",
+    "target_theta2",
+    "target_dtheta1",
+    "target_dtheta2",
+    "flight_time",
+    "stiffness",
+    "rest_length",
+)
+"""The inputs of the paper's at-rest loop (no planned landing)."""
+DEFAULT_LANDING_SPEED = 0.1
+"""m/s: the planned landing's downward foot speed (``[control] landing_speed``).  The
+feedback's energy input through the impact, ``landing_vy``, can lower the landing speed only
+down to 0, so a small nominal speed leaves a loop that must gain energy (a speed schedule's
+ramp up) without that authority.  Measured 2026-12-15 (``benchmarks/sustained.py``): at
+0.02 m/s the schedule 0.2:20,1.0:40,0.2:20 fell at hop 41 and 14 of the 18 +-10 % rate
+perturbations recovered; at 0.08, 0.1, 0.12 and 0.15 m/s the schedule completed, and at 0.1
+all 18 recovered.  The cost: the impact takes 0.7-1.9 mJ per hop (the preload returns it)."""
 FAR_THRESHOLD = 3.0
-"""Deviation (2-norm of the deviation over 0.01 rad, 0.1 rad/s per entry) beyond which the
+"""Deviation (2-norm of the deviation over :data:`_STATE_SCALE`, per entry) beyond which the
 gentle gains act."""
-_SPEED_SCALE = 0.1
-"""m/s: the loop's speed error counts as much as 0.1 rad of state in the fixed point's solve."""
-_RISE_SCALE = 0.001
-"""m: and its hop height's error, per mm."""
 _STATE_SCALE = np.array([0.01, 0.01, 0.01, 0.1, 0.1, 0.1])
 """rad, rad/s: deviations of about equal concern in the LQR cost."""
 
@@ -87,7 +122,7 @@ class ControlOptions:
         check=one_of(*METHODS),
     )
     landing_speed: float = option(
-        0.02,
+        DEFAULT_LANDING_SPEED,
         unit="m/s",
         doc="planned landing: the foot meets the ground where the plan ends, moving down at "
         "this speed (0: at rest)",
@@ -146,49 +181,39 @@ class ControlledGait:
 
 
 def _adjusted_problem(gait: PeriodicGait, x, target, base: dict, adj: dict):
+    """The hop from touchdown state ``x`` with the nominal inputs ``base`` plus ``adj``, by the
+    simulation's own rule (:func:`slipgait.control.stabilizer.hop_command`)."""
     problem = gait.problem
-    n = problem.chain.n
-    tq = np.array(target[:n], dtype=float)
-    tdq = np.array(target[n:], dtype=float)
-    for j in range(n - 1):
-        tq[j] += adj.get(f"target_theta{j + 1}", 0.0)
-        tdq[j] += adj.get(f"target_dtheta{j + 1}", 0.0)
-
-    def total(name):
-        return base.get(name, 0.0) + adj.get(name, 0.0)
-
-    planned = "landing_vy" in base
+    cmd = hop_command(target, base, adj, problem.profile)
     return problem_at(
         replace(
             problem,
-            stiffness_per_mass=problem.stiffness_per_mass * (1.0 + total("stiffness")),
-            flight_time_offset=total("flight_time"),
-            rest_length_scale=1.0 + total("rest_length"),
-            landing_speed=max(total("landing_vy"), 0.0) if planned else None,
-            landing_vx=total("landing_vx") if planned else 0.0,
+            stiffness_per_mass=problem.stiffness_per_mass * cmd.stiffness_scale,
+            flight_time_offset=cmd.flight_time_offset,
+            rest_length_scale=cmd.rest_length_scale,
+            landing_speed=cmd.landing_speed,
+            landing_vx=cmd.landing_vx,
+            profile=cmd.profile,
         ),
         TouchdownState.from_vector(x),
-        TouchdownState(tuple(tq), tuple(tdq)),
+        TouchdownState(tuple(cmd.target_q), tuple(cmd.target_dq)),
         None,
     )
 
 
-def controlled_map(
-    controlled: ControlledGait, x: np.ndarray, u: np.ndarray, inputs=INPUTS
-) -> tuple[np.ndarray, float]:
-    """The next touchdown state (after the impact) from touchdown state ``x`` (theta, dtheta)
-    with the inputs ``u`` (named by ``inputs``) added to the loop's nominal ones, on the
-    loop's section (plan end, or the event: the same with a planned landing); and the
-    kinetic energy the impact took (J)."""
-    x_next, loss, _ = _controlled_hop(controlled, x, u, inputs)
-    return x_next, loss
+def hop_problem(loop: ControlledGait, x: np.ndarray, adjustments: dict) -> HopProblem:
+    """The :class:`HopProblem` of the loop's hop from touchdown state ``x`` with the inputs
+    ``adjustments`` (names of :data:`~slipgait.control.stabilizer.INPUTS`) added to the
+    loop's nominal ones: what :func:`controlled_map` and a closed-loop run simulate."""
+    return _adjusted_problem(loop.gait, x, loop.target, loop.base, adjustments)
 
 
-def _controlled_hop(controlled: ControlledGait, x, u, inputs):
-    """:func:`controlled_map`, the hop's mean forward speed (step / cycle time, m/s) and the
-    rise of its CoM in flight above its takeoff height (m)."""
+def _plan_end_hop(loop: ControlledGait, x, u, inputs):
+    """The hop of :func:`controlled_map` from ``x`` with the inputs ``u``: the next touchdown
+    state (after the impact), the impact's energy loss (J), and the hop's speed (the foot's
+    displacement over the cycle time, m/s) and apex rise (``v_y^2 / 2 g`` at takeoff, m)."""
     adj = dict(zip(inputs, np.asarray(u, dtype=float), strict=True))
-    problem = _adjusted_problem(controlled.gait, x, controlled.target, controlled.base, adj)
+    problem = _adjusted_problem(loop.gait, x, loop.target, loop.base, adj)
     engine = get_engine(problem.options.engine)
     st = stance_layout(problem.chain.n)
     stance, _ = engine.stance(problem)
@@ -200,10 +225,21 @@ def _controlled_hop(controlled: ControlledGait, x, u, inputs):
     ch = problem.chain
     dq_plus, _ = ch.foot_impact(q, dq, v)
     loss = ch.kinetic_energy(q, dq, v) - ch.kinetic_energy(q, dq_plus)
-    speed = float(y[FLIGHT.foot][0]) / (stance.t1 - stance.t0 + plan.duration)
-    vy = float(ch.com_velocity(y_to[st.q], y_to[st.dq])[1])
-    rise = 0.5 * max(vy, 0.0) ** 2 / ch.gravity
-    return np.concatenate((q, dq_plus)), float(loss), (speed, rise)
+    speed = float(y[FLIGHT.foot][0]) / (stance.t1 + plan.duration)
+    vy_to = float(ch.com_velocity(y_to[st.q], y_to[st.dq])[1])
+    apex = 0.5 * max(vy_to, 0.0) ** 2 / ch.gravity
+    return np.concatenate((q, dq_plus)), float(loss), speed, apex
+
+
+def controlled_map(
+    controlled: ControlledGait, x: np.ndarray, u: np.ndarray, inputs=INPUTS
+) -> tuple[np.ndarray, float]:
+    """The next touchdown state (after the impact) from touchdown state ``x`` (theta, dtheta)
+    with the inputs ``u`` (named by ``inputs``) added to the loop's nominal ones, on the
+    loop's section (plan end, or the event: the same with a planned landing); and the
+    kinetic energy the impact took (J)."""
+    x_next, loss, _, _ = _plan_end_hop(controlled, x, u, inputs)
+    return x_next, loss
 
 
 def controlled(
@@ -219,6 +255,10 @@ def controlled(
     the stance returns the impact's energy) are solved for: the fixed point of the map, by
     Levenberg-Marquardt from the gait's touchdown state, or, with ``seed`` (the loop of a
     neighbouring gait), from the same offsets as the seed's: a continuous branch of loops.
+    The fixed point keeps the gait's speed and apex rise (two more conditions on the 6 + 2
+    unknowns, which the periodicity alone leaves a two-parameter family of loops: without them
+    the loop of the default gait, with a 0.02 m/s landing, hopped backward at -0.19 m/s
+    instead of the gait's +0.109, measured 2026-12-15).
     With a planned landing the gait's flight profile holds the posture past the plan's end
     with ``hold_time`` (s, :mod:`slipgait.control.flight`; nothing before it changes)."""
     x_star = gait.touchdown.vector
@@ -242,23 +282,16 @@ def controlled(
         vx, pre = z[2 * n :] * scale
         return {**base, "landing_vx": float(vx), "rest_length": float(pre)}
 
-    # the gait's own speed and hop height: the loop keeps them.  The map's fixed points with
-    # the two extra unknowns form a 2-parameter family, and a solve free to slide along it
-    # lands elsewhere (measured at the default gait: -0.19 m/s against the gait's 0.109);
-    # with these two equations the system is square
-    _, _, (v_star, h_star) = _controlled_hop(
-        ControlledGait(gait, x_star, x_star, {}), x_star, (), ()
-    )
+    # the gait's own speed and apex rise (its foot lands at rest where its plan ends)
+    _, _, speed0, apex0 = _plan_end_hop(ControlledGait(gait, x_star, x_star, {}), x_star, (), ())
 
     def fixed_point(z):
         try:
             c = ControlledGait(gait, z[: 2 * n], x_star, inputs_of(z))
-            x_next, _, (v, h) = _controlled_hop(c, z[: 2 * n], np.zeros(0), ())
+            x_next, _, speed, apex = _plan_end_hop(c, z[: 2 * n], (), ())
         except ConfigError as exc:  # an input beyond its bounds: a failed trial point
             raise SimulationFailure("invalid_input", "solver", 0.0, str(exc)) from None
-        return np.concatenate(
-            (x_next - z[: 2 * n], [(v - v_star) / _SPEED_SCALE, (h - h_star) / _RISE_SCALE])
-        )
+        return np.concatenate((x_next - z[: 2 * n], [speed - speed0, 10.0 * (apex - apex0)]))
 
     z0 = np.concatenate((x_star, [0.0, 0.0]))
     if seed is not None and seed.landing_speed == landing:  # continuation from a neighbour
@@ -356,8 +389,7 @@ def design_feedback(
     ``closed_loop`` are the multipliers of ``A`` and ``A - B K``, by decreasing magnitude."""
     loop = gait if isinstance(gait, ControlledGait) else controlled(gait)
     if inputs is None:  # the landing inputs exist with a planned landing only
-        planned = loop.landing_speed is not None
-        inputs = tuple(n for n in INPUTS if planned or not n.startswith("landing"))
+        inputs = PLANNED_INPUTS if loop.landing_speed is not None else AT_REST_INPUTS
     if method not in METHODS:
         raise ConfigError("control.method", f"expected one of {METHODS}, got {method!r}")
     bad = [name for name in inputs if name not in INPUTS]

@@ -27,7 +27,7 @@ from slipgait.io.output import check_output_directory
 from slipgait.io.results import hop_directory, load_gait_problem, write_hop_files
 from slipgait.simulation.hop import TouchdownState
 
-__all__ = ["run_hop_job", "parse_perturbation"]
+__all__ = ["run_hop_job", "parse_perturbation", "feedback_for", "scheduled_feedback"]
 
 
 def parse_perturbation(items: list[str] | None) -> dict[str, float]:
@@ -105,7 +105,7 @@ def _gait_record(gait, mult, hop0) -> dict:
     return record
 
 
-def _feedback_for(gait, control, seed=None):
+def feedback_for(gait, control, seed=None):
     """The loop (planned landing) and its designed feedback for ``gait``."""
     from slipgait.analysis.stabilize import stabilizing_feedback
 
@@ -150,7 +150,7 @@ def schedule_speeds(schedule: list[tuple[float, int]]) -> np.ndarray:
     return np.array(speeds)
 
 
-def _scheduled_feedback(config, schedule, loop0, fb0):
+def scheduled_feedback(config, schedule, loop0, fb0):
     """Hop -> feedback of the gait at the nearest grid speed (gain scheduling over the gait
     library: find_gait, the planned-landing loop and its design at each grid speed)."""
     from slipgait.analysis.library import find_gait
@@ -162,7 +162,7 @@ def _scheduled_feedback(config, schedule, loop0, fb0):
     previous = None
     for v in sorted(grid, key=lambda v: abs(v - schedule[0][0])):  # outward: a continuous branch
         gait = find_gait(base=config.problem, request=replace(config.request, speed=float(v)))
-        previous, table[float(v)] = _feedback_for(gait, config.control, previous)
+        previous, table[float(v)] = feedback_for(gait, config.control, previous)
     keys = np.array(sorted(table))
 
     def at(k: int):
@@ -401,9 +401,9 @@ def run_hop_job(
         run_problem = replace(gait.problem, flight_time=None)  # each flight re-planned
         target = gait.touchdown
         if stabilize:
-            loop, feedback = _feedback_for(gait, config.control)
+            loop, feedback = feedback_for(gait, config.control)
             if schedule:
-                feedback = _scheduled_feedback(config, schedule, loop, feedback)
+                feedback = scheduled_feedback(config, schedule, loop, feedback)
             run_problem = replace(run_problem, touchdown=TouchdownState.from_vector(loop.nominal))
             target = None
     else:

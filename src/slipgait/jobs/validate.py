@@ -109,13 +109,13 @@ def _scheduled(config: Config, schedule, design, hops_out: list):
     it each hop follows the library gait nearest its speed on that grid."""
     from slipgait.analysis.library import find_gait
     from slipgait.control.hopper import NominalGait
-    from slipgait.jobs.hop import SCHEDULE_STEP, _scheduled_feedback, schedule_speeds
+    from slipgait.jobs.hop import SCHEDULE_STEP, schedule_speeds, scheduled_feedback
 
     speeds = schedule_speeds(list(schedule))
     hops_out.append(len(speeds))
     kpm = config.problem.stiffness_per_mass
     if design is not None:
-        at = _scheduled_feedback(config, list(schedule), None, None)
+        at = scheduled_feedback(config, list(schedule), None, None)
 
         def build(k):
             fb = at(k)
@@ -145,13 +145,13 @@ def _design(stabilizer: bool, feedback_design: Callable | None, config: Config):
     if feedback_design is not None:
         return feedback_design, getattr(feedback_design, "__qualname__", repr(feedback_design))
     try:
-        from slipgait.jobs.hop import _feedback_for
+        from slipgait.jobs.hop import feedback_for
     except ImportError as exc:
         return None, f"unavailable: slipgait.analysis.stabilize.design_feedback ({exc})"
     control = config.control
 
     def design(gait):
-        return _feedback_for(gait, control)[1]
+        return feedback_for(gait, control)[1]
 
     return design, (
         f"slipgait.analysis.stabilize.design_feedback ({control.method}, planned landing at "
