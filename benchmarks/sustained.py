@@ -13,8 +13,11 @@ LQR feedback of ``slipgait hop --stabilize`` (``[control]`` defaults):
   ratios over hops 2..6: later hops reach the floor of the loop's fixed point, solved to 1e-9);
 * 1,000 hops with touchdown noise 1e-3 rad and 1e-2 rad/s (seed 1): hops completed, the largest
   deviation, the time per hop (this machine; with the per-hop records of hops.csv);
-* +-10 % of each touchdown rate, and +-5 mm ground steps at hop 3: hops completed of 30, the
-  failure, the final deviation (recovered: 30 hops and a final deviation below 1e-3);
+* the physics checks of every hop of that run (``hop_record``: tracking of the SLIP, ground
+  force against the SLIP's leg force, angular momentum about the CoM): their largest;
+* +-10 % of each touchdown rate, and +-5 / +-10 mm ground steps at hop 3, blind and known to
+  the planned landing: hops completed of 30, the failure, the final deviation (recovered: 30
+  hops and a final deviation below 1e-3);
 * the default gait's speed with more swing clearance (``find_gait(request=GaitRequest(speed,
   clearance=0.012))``): the +-5 mm steps again (the default gait's foot rises 6.6 mm);
 * the largest perturbation of each entry recovered, both signs, closed loop and open loop;
@@ -53,27 +56,48 @@ from slipgait.simulation.hop import Disturbances, simulate_hops_until_failure
 LABELS = ("theta1", "theta2", "theta3", "dtheta1", "dtheta2", "dtheta3")
 
 
-def _run(loop, fb, x0, hops, dist=None):
+CHECKS = (
+    "max_tracking_error_m",
+    "max_tracking_error_rad",
+    "max_grf_error_N",
+    "angular_momentum_drift",
+)
+"""The physics checks of every hop (``simulation.hop.hop_record``), their largest over a run."""
+
+
+def _run(loop, fb, x0, hops, dist=None, checks=None):
+    """Deviation per hop, the failure, the wall time; ``checks``: a dict that receives the
+    largest of each of :data:`CHECKS` over the run's hops."""
     devs = []
+
+    def on_hop(k, h, r):
+        devs.append(r["deviation"])
+        if checks is not None:
+            for c in CHECKS:
+                checks[c] = max(checks.get(c, 0.0), float(r[c]))
+
     problem = replace(loop.gait.problem, flight_time=None, touchdown=TouchdownState.from_vector(x0))
     t = time.perf_counter()
     _, failure = simulate_hops_until_failure(
-        problem, hops, feedback=fb, disturbances=dist,
-        on_hop=lambda k, h, r: devs.append(r["deviation"]), keep=lambda k: False,
-    )  # fmt: skip
+        problem, hops, feedback=fb, disturbances=dist, on_hop=on_hop, keep=lambda k: False
+    )
     return devs, failure, time.perf_counter() - t
 
 
 def ground_steps(loop, fb) -> dict:
+    """Steps of +-5 and +-10 mm at hop 3, met blind (the landing planned for the takeoff
+    ground) and known to the planned landing (``Disturbances.known_steps``)."""
     steps = {}
-    for h in (0.005, -0.005):
-        devs, failure, _ = _run(loop, fb, loop.nominal, 30, Disturbances(steps={3: h}))
-        steps[f"{h * 1000:+.0f} mm"] = {
-            "completed": len(devs),
-            "failure": None if failure is None else failure.kind,
-            "failure_hop": None if failure is None else failure.hop,
-            "final_deviation": float(devs[-1]) if devs else None,
-        }
+    for known in (False, True):
+        for h in (0.005, -0.005, 0.01, -0.01):
+            dist = Disturbances(steps={3: h}, known_steps=known)
+            devs, failure, _ = _run(loop, fb, loop.nominal, 30, dist)
+            steps[f"{h * 1000:+.0f} mm{' known' if known else ''}"] = {
+                "completed": len(devs),
+                "failure": None if failure is None else failure.kind,
+                "failure_hop": None if failure is None else failure.hop,
+                "final_deviation": float(devs[-1]) if devs else None,
+            }
     return steps
 
 
@@ -145,7 +169,10 @@ def measure_gait(label, gait, quick: bool) -> dict:
             decay[f"{LABELS[j]}{'+' if sign > 0 else '-'}"] = rate
     out["measured_decay_per_hop"] = decay
     n = 200 if quick else 1000
-    devs, failure, dt = _run(loop, fb, loop.nominal, n, Disturbances(1e-3, 1e-2, seed=1))
+    checks: dict = {}
+    devs, failure, dt = _run(
+        loop, fb, loop.nominal, n, Disturbances(1e-3, 1e-2, seed=1), checks=checks
+    )
     out["noise_run"] = {
         "hops": n,
         "completed": len(devs),
@@ -153,6 +180,7 @@ def measure_gait(label, gait, quick: bool) -> dict:
         "max_deviation": float(max(devs)) if devs else None,
         "seconds": dt,
         "seconds_per_hop": dt / max(len(devs), 1),
+        "physics_checks_max": checks,
     }
     big = {}
     for j in (3, 4, 5):

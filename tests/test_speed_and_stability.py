@@ -249,6 +249,21 @@ def test_stabilized_cli_run(tmp_path):
     assert g["stable_closed_loop"] is True and not g["stable"]
     assert len((out / "hops.csv").read_text().strip().splitlines()) == 31
     assert math.isfinite(s["max_deviation_from_gait"])
+    assert s["disturbances"]["noise_theta_rad"] == 1e-3 and s["disturbances"]["seed"] == 0
+
+
+def test_stabilized_cli_run_over_a_known_step(tmp_path):
+    """--ground-step with --known-steps: the run records both and lands on the step."""
+    out = tmp_path / "step"
+    args = ["hop", "--stabilize", "--hops", "12", "--ground-step", "3:0.005", "--known-steps"]
+    assert main([*args, "--no-figures", "--out", str(out)]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["hops_completed"] == 12
+    assert s["disturbances"]["ground_steps_m"] == {"3": 0.005}
+    assert s["disturbances"]["known_steps"] is True
+    rows = (out / "hops.csv").read_text().strip().splitlines()
+    ground = rows[0].split(",").index("ground_m")
+    assert float(rows[-1].split(",")[ground]) == pytest.approx(0.005, abs=1e-12)
 
 
 def test_solver_refuses_an_infeasible_torque_limit():
@@ -455,3 +470,43 @@ def test_a_run_reusing_landing_jacobians_is_reproducible(default_loop):
         np.testing.assert_allclose(
             fresh.next_touchdown["dtheta"], h.next_touchdown["dtheta"], atol=1e-9
         )
+
+
+# ------------------------------------------------------------------------ known ground steps
+@pytest.mark.parametrize("which", ["default", "1.0 m/s"])
+@pytest.mark.parametrize("height", [0.005, -0.005])
+def test_a_known_ground_step_is_recovered(default_loop, fast_loop, which, height):
+    """A +-5 mm step at hop 3 that the planned landing knows (issue 12's bar): the foot lands
+    on the step where its plan ends, and the loop returns to the gait.  (Met blind, a step up
+    makes the default and the 1.0 m/s gait fall: README, "Sustained hopping".)"""
+    loop, fb = (default_loop[1], default_loop[2]) if which == "default" else fast_loop
+    problem = replace(
+        loop.gait.problem, flight_time=None, touchdown=TouchdownState.from_vector(loop.nominal)
+    )
+    records = []
+    hops, failure = simulate_hops_until_failure(
+        problem, 30, feedback=fb, disturbances=Disturbances(steps={3: height}, known_steps=True),
+        on_hop=lambda k, h, r: records.append(r), keep=lambda k: k == 3,
+    )  # fmt: skip
+    assert failure is None and len(records) == 30
+    step_hop = hops[0]
+    # the landing on the step at the plan's end: solved to 1e-12 m, m/s; 1e-6 s allows the
+    # event location's tolerance
+    assert abs(step_hop.residual["touchdown_time_minus_plan_s"]) <= 1e-6
+    assert records[3]["ground_m"] == pytest.approx(height, abs=1e-12)
+    assert records[-1]["ground_m"] == pytest.approx(height, abs=1e-12)  # a step, not a bump
+    # recovered: the issue's 1e-3 (measured 1e-10..2e-9)
+    assert records[-1]["deviation"] < 1e-6
+
+
+def test_planned_ground_height_zero_is_the_takeoff_ground(default_loop):
+    """planned_ground_height = 0 plans the landing exactly as before it existed: the same
+    problem with and without the field set to 0.0 gives the same hop, bit for bit."""
+    _, loop, fb = default_loop
+    from slipgait.analysis.stabilize import hop_problem
+
+    p = hop_problem(loop, loop.nominal, {})
+    a = get_engine("fast").hop(p)
+    b = get_engine("fast").hop(replace(p, planned_ground_height=0.0))
+    assert a.next_touchdown["dtheta"] == b.next_touchdown["dtheta"]
+    assert a.problem.flight_time_offset == b.problem.flight_time_offset

@@ -93,6 +93,12 @@ def register(sub) -> None:
         help="that hop lands on ground H m higher (negative: lower) than it took off from",
     )
     p.add_argument(
+        "--known-steps",
+        action="store_true",
+        help="the planned landing aims at each --ground-step's height (a robot that sees the "
+        "step); without it the step is met unannounced",
+    )
+    p.add_argument(
         "--speed-schedule",
         metavar="V:N,...",
         help='speeds and hop counts, e.g. "0.2:20,1.0:40,0.2:20" (gaits from the library, ramped '
@@ -137,7 +143,7 @@ def run(args: argparse.Namespace) -> int:
     noise = args.noise or (0.0, 0.0)
     disturbances = Disturbances(
         noise[0], noise[1], args.seed, _events(args.push, "--push", 2),
-        _events(args.ground_step, "--ground-step", 1),
+        _events(args.ground_step, "--ground-step", 1), args.known_steps,
     )  # fmt: skip
     schedule = parse_schedule(args.speed_schedule) if args.speed_schedule else None
     if schedule and (args.speed is not None or args.gait):

@@ -486,7 +486,8 @@ class Engine(ABC):
 
     def planned_landing(self, problem: HopProblem, q, dq, t0: float) -> HopProblem:
         """``problem`` with the flight time offset and the target shank and thigh rates that
-        land the foot at the plan's end on the takeoff ground, moving at
+        land the foot at the plan's end on the ground ``problem.planned_ground_height`` above the
+        takeoff ground (0: the takeoff ground; a perceived step otherwise), moving at
         (``problem.landing_vx``, -``problem.landing_speed``): Broyden's method (a forward-
         difference Jacobian, updated along every step by the secant condition
         ``J += (df - J dz) dz^T / (dz^T dz)``) on the flight to the plan's end from the
@@ -502,6 +503,7 @@ class Engine(ABC):
         n = problem.chain.n
         target = problem.flight_target
         v = np.array([problem.landing_vx, -float(problem.landing_speed)])
+        landing_height = float(problem.planned_ground_height)
         y0 = FLIGHT.empty()
         y0[FLIGHT.q_top], y0[FLIGHT.dq_top] = q[-1], dq[-1]
 
@@ -528,9 +530,14 @@ class Engine(ABC):
             y = raw.y[:, -1]
             ts = np.linspace(0.0, plan.duration, CLEARANCE_SAMPLES + 1)[:-1]
             heights = raw.sol(ts)[FLIGHT.foot][1]
-            i = int(np.argmin(heights))
-            dip = (-float(heights[i]), float(ts[i]), plan)
-            return np.concatenate(([y[FLIGHT.foot][1]], y[FLIGHT.foot_v] - v)), dip
+            # the ground under the foot: the takeoff ground up to the foot's highest point, the
+            # landing ground (``planned_ground_height``) after it (a step's edge lies under the
+            # swing's apex); with no step, the takeoff ground throughout
+            ground = np.where(np.arange(ts.size) < np.argmax(heights), 0.0, landing_height)
+            i = int(np.argmax(ground - heights))
+            dip = (float(ground[i] - heights[i]), float(ts[i]), plan)
+            miss_height = y[FLIGHT.foot][1] - landing_height
+            return np.concatenate(([miss_height], y[FLIGHT.foot_v] - v)), dip
 
         h = np.array([1e-7] + [1e-6] * (n - 1))
 

@@ -186,7 +186,11 @@ class HopProblem:
         s, added to the flight time of the plan (a hop-to-hop feedback's adjustment).
     ground_height : float
         m, height of the ground the flight lands on above the ground it took off from (a
-        step; the controller does not know it).
+        step; the controller does not know it unless ``planned_ground_height`` says so).
+    planned_ground_height : float
+        m, the height (above the takeoff ground) that a planned landing aims the foot at: the
+        perceived height of the next foothold (a robot that sees the step).  0: the takeoff
+        ground, as when the step is unknown.
     rest_length_scale : float
         The SLIP's rest length over the touchdown rho (1: the spring unloaded at touchdown,
         eqs. 16-19; above 1 it starts compressed: a preload that adds energy to the stance).
@@ -211,6 +215,7 @@ class HopProblem:
     profile: FlightProfile = FlightProfile()
     flight_time_offset: float = 0.0
     ground_height: float = 0.0
+    planned_ground_height: float = 0.0
     landing_speed: float | None = None
     landing_vx: float = 0.0
     rest_length_scale: float = 1.0
@@ -219,6 +224,7 @@ class HopProblem:
         for name, value, bound in (
             ("flight.time_offset", self.flight_time_offset, 0.2),
             ("ground_height", self.ground_height, 0.1),
+            ("planned_ground_height", self.planned_ground_height, 0.1),
         ):
             if not (
                 isinstance(value, (int, float)) and math.isfinite(value) and abs(value) <= bound

@@ -463,6 +463,14 @@ def _run_and_write(
             "impact_energy_loss_J": loop.impact_energy_loss_J,
             "open_loop_multipliers_of_the_controlled_map": multiplier_record(fb.open_loop),
         }
+    if disturbances is not None:
+        d = disturbances
+        summary["disturbances"] = {
+            "noise_theta_rad": d.noise_theta, "noise_dtheta_rad_s": d.noise_dtheta,
+            "seed": d.seed, "pushes_m_s": {str(k): list(v) for k, v in sorted(d.pushes.items())},
+            "ground_steps_m": {str(k): v for k, v in sorted(d.steps.items())},
+            "known_steps": d.known_steps,
+        }  # fmt: skip
     summary["failure"] = None if failure is None else _failure_record(failure)
     from_guess = gait is not None and gait.seed not in ("file", "request")
     summary["warnings"] = _warnings(

@@ -100,6 +100,11 @@ class Disturbances:
         M dv at the CoM, applied through the joint rates (minimum-norm, the foot stays put).
     steps : dict of int -> float
         Hop -> height (m) of the ground that hop lands on above the ground it took off from.
+    known_steps : bool
+        Whether the planned landing knows the steps (aims the foot at the step's height: a
+        robot that sees the foothold), or lands for the takeoff ground and meets the step
+        early or late (False, the default: a blind robot).  Without a planned landing it has
+        no effect.
     """
 
     noise_theta: float = 0.0
@@ -107,6 +112,7 @@ class Disturbances:
     seed: int = 0
     pushes: dict = field(default_factory=dict)
     steps: dict = field(default_factory=dict)
+    known_steps: bool = False
 
     def __post_init__(self) -> None:
         for name in ("noise_theta", "noise_dtheta"):
@@ -281,6 +287,7 @@ def _hops_until_failure(problem, hops, target, feedback, disturbances, on_hop, k
                 touchdown=touchdown,
                 target=hop_target,
                 ground_height=float(dist.steps.get(k, 0.0)),
+                planned_ground_height=float(dist.steps.get(k, 0.0)) if dist.known_steps else 0.0,
                 **over,
             )
             hop = get_engine(problem.options.engine).hop(hop_problem, t0, foot_x, ground)
