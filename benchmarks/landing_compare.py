@@ -7,9 +7,12 @@ Usage::
 At the default gait and at 1.0 m/s (the gait library's), two loops with the same LQR design
 (``analysis.stabilize.design_feedback``, ``[control]`` defaults):
 
-* ``at rest``: a planned landing at 0 m/s, i.e. the paper's touchdown (the foot reaches the
-  ground at the plan's end with zero velocity: a grazing contact); its inputs are the planned
-  loop's less the landing velocity (touchdown posture, k/m, preload);
+* ``at rest``: the paper's flight plan (the cubics end at the touchdown target at the
+  ballistic flight time, the foot at rest: a grazing contact, found by the event), with the
+  at-rest loop's inputs (``AT_REST_INPUTS``: touchdown posture and rates, flight time, k/m,
+  preload; a planned landing at 0 m/s instead re-solves the rates and the flight time every
+  hop and leaves a family of fixed points, a unit multiplier no feedback of the other inputs
+  moves);
 * ``transversal``: the default planned landing, ``ControlOptions().landing_speed`` m/s straight
   down, absorbed by the plastic impact.
 
@@ -38,15 +41,12 @@ import numpy as np
 
 from slipgait.analysis.library import find_gait
 from slipgait.analysis.periodic import find_periodic_gait
-from slipgait.analysis.stabilize import PLANNED_INPUTS, ControlOptions, controlled, design_feedback
+from slipgait.analysis.stabilize import ControlOptions, controlled, design_feedback
 from slipgait.errors import SimulationFailure
 from slipgait.hybrid.problem import TouchdownState
 from slipgait.io.config import default_config
 from slipgait.simulation.hop import Disturbances, simulate_hops_until_failure
 
-AT_REST = tuple(name for name in PLANNED_INPUTS if not name.startswith("landing_"))
-"""The at-rest loop's inputs: the planned loop's less the landing velocity (which would make
-the landing transversal)."""
 LABELS = ("theta1", "theta2", "theta3", "dtheta1", "dtheta2", "dtheta3")
 
 
@@ -112,11 +112,10 @@ def main() -> int:
     }
     for label, gait in gaits:
         rows = {}
-        for name, landing in (("at rest", 0.0), ("transversal", ControlOptions().landing_speed)):
+        for name, landing in (("at rest", None), ("transversal", ControlOptions().landing_speed)):
             try:
                 loop = controlled(gait, landing)
-                inputs = AT_REST if landing == 0.0 else PLANNED_INPUTS
-                rows[name] = measure(loop, design_feedback(loop, inputs=inputs))
+                rows[name] = measure(loop, design_feedback(loop))
             except SimulationFailure as exc:
                 rows[name] = {"failure": str(exc)}
             print(label, name, json.dumps(rows[name], indent=1), flush=True)
