@@ -19,7 +19,7 @@ LQR feedback of ``slipgait hop --stabilize`` (``[control]`` defaults):
   the planned landing: hops completed of 30, the failure, the final deviation (recovered: 30
   hops and a final deviation below 1e-3);
 * the default gait's speed with more swing clearance (``find_gait(request=GaitRequest(speed,
-  clearance=0.012))``): the +-5 mm steps again (the default gait's foot rises 6.6 mm);
+  clearance=0.012))``): the steps again;
 * the largest perturbation of each entry recovered, both signs, closed loop and open loop;
 * a 2-D slice (dtheta1 x dtheta3) of the basin at 0.5 m/s, closed vs open loop (figure);
 * the speed schedule 0.2:20, 1.0:40, 0.2:20 (``slipgait hop --speed-schedule``'s gains
