@@ -81,15 +81,7 @@ preload, the landing velocity.  The flight plan's target rates and its flight ti
 re-solved at every takeoff by the planned landing (their columns of ``B`` vanish to the
 landing solver's tolerance, measured at the default gait: at most 2e-8 of the used inputs'
 columns: inert), so they are left out."""
-AT_REST_INPUTS = (
-    "target_theta1",
-    "target_theta2",
-    "target_dtheta1",
-    "target_dtheta2",
-    "flight_time",
-    "stiffness",
-    "rest_length",
-)
+AT_REST_INPUTS = tuple(name for name in INPUTS if not name.startswith("landing_"))
 """The inputs of the paper's at-rest loop (no planned landing)."""
 DEFAULT_LANDING_SPEED = 0.1
 """m/s: the planned landing's downward foot speed (``[control] landing_speed``).  The
