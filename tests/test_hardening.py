@@ -721,3 +721,105 @@ def test_validate_says_what_it_is_doing(tmp_path):
         "slipgait validate: replaying the stances and 1 hops in MuJoCo...",
         f"slipgait validate: writing {tmp_path / 'v'}...",
     ]
+
+
+# ------------------------------------------------- gaps found by the audit of issues 17 and 18
+def test_an_interrupt_before_the_librarys_handler_is_exit_130():
+    """The console script's first act: an interrupt during the imports that follow (runtime's
+    ~0.1 s, where a traceback used to come from) ends with exit 130 and the one line."""
+    code = (
+        "import os, signal, time\n"
+        "from slipgait.cli import install_early_interrupt_handler\n"
+        "install_early_interrupt_handler()\n"
+        "os.kill(os.getpid(), signal.SIGINT)\n"
+        "time.sleep(10)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 130
+    assert proc.stderr.strip().splitlines() == ["slipgait: interrupted"]
+
+
+@pytest.mark.parametrize("where", ["file", "--set"])
+def test_deeply_nested_values_are_one_line(tmp_path, capsys, where):
+    """5000 nested arrays (tomllib recurses): exit 2 naming the field, no RecursionError."""
+    deep = "[" * 5000 + "]" * 5000
+    if where == "file":
+        path = tmp_path / "deep.toml"
+        path.write_text(f"[gait]\nhops = {deep}\n")
+        args = ["config", "--check", str(path)]
+    else:
+        args = [*QUICK, "--set", f"gait.hops={deep}", "--out", str(tmp_path / "o")]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "too deeply" in err[0]
+    assert ("--config" if where == "file" else "--set") in err[0]
+
+
+def test_an_empty_config_path_is_refused(tmp_path, capsys):
+    assert main([*QUICK, "--config", "", "--out", str(tmp_path / "o")]) == 2
+    assert "--config" in capsys.readouterr().err and not (tmp_path / "o").exists()
+
+
+BIG_MAP = ["--attack-angles-deg", "60", "80", "5000", "--stiffness-range", "5000", "50000", "5000"]
+LONG_MAP = ["--attack-angles-deg", "60", "80", "1000", "--stiffness-range", "5000", "50000", "1000"]
+
+
+@pytest.mark.parametrize(
+    "extra, field",
+    [
+        (["--grid", "1000000000"], "--grid"),
+        (["--attack-angles-deg", "60", "80", "100000000"], "--attack-angles-deg"),
+        (BIG_MAP, "--stiffness-range"),  # 2.5e7 cells (equal axes: the second named)
+        ([*LONG_MAP, "--grid", "10000"], "--stiffness-range"),  # 1e10 evaluations
+    ],
+)
+def test_slip_map_sizes_are_bounded(tmp_path, capsys, extra, field):
+    """Issue 17, item 7 for ``slip map``: a grid or an axis of 1e8-1e9 points (23 GB before),
+    a map of 2.5e7 cells (7 GB) and one of 1e10 apex-map evaluations are refused before the
+    work starts."""
+    out = tmp_path / "m"
+    assert main(["slip", "map", "--over", "stiffness", *extra, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"slipgait: error: {field}")
+    assert not out.exists()
+
+
+def test_a_drifting_run_warns(tmp_path, capsys):
+    """Issue 17, item 15: 20 open-loop hops drift off the unstable gait (multiplier 2.18:
+    measured 0.2 rad/s after 20 hops); the run says so instead of only 'hop complete'."""
+    out = tmp_path / "drift"
+    assert main(["hop", "--hops", "20", "--no-figures", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "drifts off the periodic gait" in err
+    summary = json.loads((out / "summary.json").read_text())
+    assert any("drifts off" in w for w in summary["warnings"])
+
+
+@pytest.mark.parametrize("command", ["sweep", "library"])
+def test_a_refused_out_prints_no_progress_bar(tmp_path, command):
+    """``gait sweep``/``gait library --out .``: the one-line refusal, nothing before it."""
+    args = {
+        "sweep": ["gait", "sweep", "--parameter", "flight-time", "--from", "0.1", "--to", "0.11",
+                  "--steps", "2"],
+        "library": ["gait", "library", "--from", "0", "--to", "0.1", "--step", "0.05"],
+    }[command]  # fmt: skip
+    proc = subprocess.run(
+        [*SLIPGAIT, *args, "--out", "."], capture_output=True, text=True, timeout=300,
+        cwd=tmp_path,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    assert (proc.stdout + proc.stderr).strip().splitlines() == [
+        "slipgait: error: --out: '.' is the working directory or one of its parents: refusing"
+    ]
+
+
+def test_the_sweep_progress_bar_ends_at_100_percent(tmp_path):
+    """Issue 17, item 16: with a failed step among them (0.08 s: the foot dips mid-flight) the
+    bar still reaches the end."""
+    proc = subprocess.run(
+        [*SLIPGAIT, "gait", "sweep", "--parameter", "flight-time", "--from", "0.08", "--to",
+         "0.09", "--steps", "2", "--workers", "1", "--out", str(tmp_path / "sw")],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "100%" in proc.stdout + proc.stderr

@@ -115,14 +115,38 @@ def _main(argv, interrupted) -> int:
     return status
 
 
+def _interrupted_early(signum, frame) -> None:
+    """Ctrl-C (or SIGTERM) before the library's handler is in place: nothing has been read or
+    written yet, so end at once with the documented status and line."""
+    os.write(2, b"slipgait: interrupted\n")
+    os._exit(EXIT_INTERRUPTED)
+
+
+def install_early_interrupt_handler() -> None:
+    """The first thing the console script does (``signal`` is imported with the interpreter):
+    an interrupt during the imports below (runtime's ~0.1 s) ends with exit 130, no traceback."""
+    import signal
+
+    signal.signal(signal.SIGINT, _interrupted_early)
+    signal.signal(signal.SIGTERM, _interrupted_early)
+
+
 def run() -> None:  # console script
+    install_early_interrupt_handler()
     from slipgait.runtime import announce_compiles, install_interrupt_handler
 
-    install_interrupt_handler()  # first thing: Ctrl-C during the imports below is exit 130
+    install_interrupt_handler()  # Ctrl-C from here on: the flag, KeyboardInterrupt, exit 130
     announce_compiles()  # a line on stderr when the kernels are compiled (first run)
     # worker processes that do not fork (a spawned pool, dask) read their filters from here
     os.environ.setdefault("PYTHONWARNINGS", "ignore::RuntimeWarning")
     status = main()
+    # the command has ended and said so (its outputs are in place or untouched): an interrupt
+    # from here on, during the interpreter's shutdown, changes nothing and must not turn a
+    # finished run into a death by signal
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     if status == EXIT_INTERRUPTED:
         # an interrupt that compiled code swallowed can surface again while the interpreter
         # shuts down (numba/llvmlite keep it pending): end here, with the documented status

@@ -23,6 +23,18 @@ ANGLE_HELP = (
 ANGLE_NOTE = "The attack angle is an " + ANGLE_HELP + "."
 
 
+MAX_GRID = 10_000
+"""Apex heights of the fixed-point bracketing grid, at most (default 120)."""
+MAX_AXIS = 10_000
+"""Values along one axis of a map, at most."""
+MAX_CELLS = 1_000_000
+"""Cells of one map, at most (each keeps its fixed points: memory grows with them; 2.5e7 cells
+took 7 GB)."""
+MAX_MAP_WORK = 1e9
+"""Apex-map evaluations of one map (cells x grid), at most: a 50 x 50 map with the default grid
+(3e5 evaluations) takes 0.11 s here, so 1e9 is several minutes; the default maps need 1e5."""
+
+
 def _add_slip_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mass", type=float, default=80.0, help="body mass, kg (default 80)")
     p.add_argument(
@@ -181,8 +193,8 @@ def _common(args: argparse.Namespace) -> None:
     _positive("--gravity", args.gravity)
     if not math.isfinite(args.retraction_rate_deg_s):
         raise ConfigError("--retraction-rate-deg-s", "must be finite")
-    if args.grid < 3:
-        raise ConfigError("--grid", f"must be >= 3, got {args.grid}")
+    if not 3 <= args.grid <= MAX_GRID:
+        raise ConfigError("--grid", f"must be an integer within [3, {MAX_GRID}], got {args.grid}")
 
 
 def _toolkit_options(args: argparse.Namespace):
@@ -251,8 +263,8 @@ def _axis(name: str, spec, *, positive: bool) -> list[float]:
     lo, hi, n = spec
     if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
         raise ConfigError(name, f"MIN and MAX must be finite with MIN <= MAX, got {lo} {hi}")
-    if n != int(n) or n < 1:
-        raise ConfigError(name, f"N must be a whole number >= 1, got {n}")
+    if n != int(n) or not 1 <= n <= MAX_AXIS:
+        raise ConfigError(name, f"N must be a whole number within [1, {MAX_AXIS}], got {n}")
     if (positive and lo <= 0) or lo < 0:
         raise ConfigError(name, f"must be {'positive' if positive else '>= 0'}, got MIN = {lo}")
     return list(np.linspace(lo, hi, int(n)))
@@ -274,6 +286,22 @@ def run_map(args: argparse.Namespace) -> int:
         axes["stiffness"] = _axis("--stiffness-range", args.stiffness_range, positive=True)
     if "speed" in overs:
         axes["speed"] = _axis("--speed-range", args.speed_range, positive=False)
+
+    for over in overs:
+        cells = len(angles) * len(axes[over])
+        field = "--attack-angles-deg" if len(angles) > len(axes[over]) else f"--{over}-range"
+        if cells > MAX_CELLS:
+            raise ConfigError(
+                field, f"the {over} map would have {cells:.3g} cells, at most {MAX_CELLS:.0e}"
+            )
+        work = cells * args.grid
+        if work > MAX_MAP_WORK:
+            raise ConfigError(
+                field,
+                f"the {over} map would take {len(angles)} x {len(axes[over])} cells x {args.grid} "
+                f"grid points = {work:.3g} apex-map evaluations, at most {MAX_MAP_WORK:.0e} "
+                "(minutes here): use fewer cells or a coarser --grid",
+            )
 
     from concurrent.futures import ThreadPoolExecutor
 

@@ -589,6 +589,8 @@ def apply_override(data: dict, assignment: str) -> None:
         value = tomllib.loads(f"v = {text.strip()}")["v"]
     except tomllib.TOMLDecodeError:
         value = text.strip()
+    except RecursionError:
+        raise ConfigError("--set", f"{key}: the value nests arrays or tables too deeply") from None
     parts = key.split(".")
     node: Any = data
     for i, part in enumerate(parts[:-1]):
