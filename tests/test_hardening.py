@@ -823,3 +823,17 @@ def test_the_sweep_progress_bar_ends_at_100_percent(tmp_path):
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     assert "100%" in proc.stdout + proc.stderr
+
+
+def test_report_finishes_a_half_swap_first(tmp_path, capsys):
+    """Item 3 for ``slipgait report DIR``: a run killed between the two renames of its swap
+    left DIR inside .DIR.old-*/ (its owner dead); report restores it and rebuilds the page."""
+    dest = tmp_path / "D"
+    assert main([*QUICK, "--out", str(dest)]) == 0
+    holder = tmp_path / ".D.old-999999999-abc"  # a PID that cannot be alive
+    holder.mkdir()
+    os.replace(dest, holder / "D")
+    capsys.readouterr()
+    assert main(["report", str(dest)]) == 0
+    assert (dest / "report.html").is_file() and (dest / "summary.json").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["D"]

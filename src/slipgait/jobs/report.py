@@ -14,9 +14,12 @@ def rebuild_report(path: Path) -> list[str]:
     what was written.  ``path`` must be an output directory slipgait wrote."""
     from slipgait.analysis.report import hop_report
     from slipgait.io.config import load_config
-    from slipgait.io.output import MARKER, atomic_file
+    from slipgait.io.output import MARKER, atomic_file, recover_output_directory
     from slipgait.viz.html import read_run, render_report_html
 
+    # a run killed between the two renames of its swap left DIR in .DIR.old-*/ (or its complete
+    # new copy in .DIR.tmp-*): finish or undo that swap first, as a writing command would
+    recover_output_directory(path.absolute())
     if not path.is_dir():
         raise ConfigError("DIR", f"{path} is not a directory")
     if not (path / MARKER).is_file():
