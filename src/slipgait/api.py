@@ -44,7 +44,7 @@ import numpy as np
 from slipgait.analysis.gaits import GaitRequest
 from slipgait.analysis.periodic import GAIT_VARIABLES, PeriodicGait, floquet_multipliers
 from slipgait.analysis.summary import KEEP_HOPS, multiplier_record, run_hops
-from slipgait.errors import ConfigError, SimulationFailure
+from slipgait.errors import ConfigError
 from slipgait.hybrid.problem import HopProblem, TouchdownState
 from slipgait.io.config import OutputOptions, load_config
 from slipgait.io.results import load_gait_problem
@@ -176,16 +176,6 @@ def _noise(noise, seed: int, disturbances: Disturbances | None) -> Disturbances 
     return Disturbances(noise_theta=sd_theta, noise_dtheta=sd_dtheta, seed=seed)
 
 
-def _failure_record(exc: SimulationFailure) -> dict:
-    return {
-        "kind": exc.kind,
-        "phase": exc.phase,
-        "hop": getattr(exc, "hop", None),
-        "time_s": exc.time,
-        "message": exc.message,
-    }
-
-
 def _columns(records: list[dict]) -> dict[str, np.ndarray] | None:
     if not records:
         return None
@@ -305,7 +295,7 @@ def simulate(
             "inputs": list(feedback.inputs),
             "landing_speed_m_s": feedback.base.get("landing_vy"),
         }
-    summary["failure"] = None if failure is None else _failure_record(failure)
+    summary["failure"] = None if failure is None else failure.record()
     summary["total_wall_time_s"] = time.perf_counter() - t_start
     if failure is not None:
         warnings.warn(

@@ -112,3 +112,14 @@ class SimulationFailure(SlipgaitError, RuntimeError):
         if self.state is not None:
             where += "; " + format_state(self.state, self.labels)
         super().__init__(f"{kind}: {message} ({where})")
+
+    def record(self) -> dict:
+        """The failure as summary.json keeps it: kind, phase, hop (set on the exception by a
+        run of hops; None otherwise), time (s) and message."""
+        return {
+            "kind": self.kind,
+            "phase": self.phase,
+            "hop": getattr(self, "hop", None),
+            "time_s": self.time,
+            "message": self.message,
+        }

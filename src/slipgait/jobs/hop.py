@@ -197,16 +197,6 @@ def scheduled_feedback(config, schedule, loop0, fb0):
     return at
 
 
-def _failure_record(exc) -> dict:
-    return {
-        "kind": exc.kind,
-        "phase": exc.phase,
-        "hop": getattr(exc, "hop", None),
-        "time_s": exc.time,
-        "message": exc.message,
-    }
-
-
 DRIFT_WARNING = 1e-3
 """Deviation of the last touchdown state from the gait (rad, rad/s; 2-norm) above which a run
 of the gait warns that it drifts off (the open-loop gaits are unstable: multipliers > 1)."""
@@ -471,7 +461,7 @@ def _run_and_write(
             "ground_steps_m": {str(k): v for k, v in sorted(d.steps.items())},
             "known_steps": d.known_steps,
         }  # fmt: skip
-    summary["failure"] = None if failure is None else _failure_record(failure)
+    summary["failure"] = None if failure is None else failure.record()
     from_guess = gait is not None and gait.seed not in ("file", "request")
     summary["warnings"] = _warnings(
         gait, touchdowns, perturb or feedback is not None, speed=summary.get("forward_speed_m_s"),
