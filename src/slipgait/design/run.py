@@ -59,6 +59,7 @@ from slipgait.design.solve import (
 from slipgait.design.study import Study, fingerprint, partition, point_id
 from slipgait.errors import ConfigError, SimulationFailure
 from slipgait.io.output import atomic_file, ensure_output_directory, write_json
+from slipgait.io.tables import read_meta
 from slipgait.runtime import raise_if_interrupted
 
 __all__ = [
@@ -365,18 +366,6 @@ def _chunks_from_plan(plan: pa.Table) -> list[list[int]]:
     return out
 
 
-def _read_meta(path: Path) -> dict | None:
-    if not path.exists():
-        return None
-    try:
-        meta = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ConfigError("--out", f"{path} is damaged ({exc}); remove it to start over") from None
-    if not isinstance(meta, dict) or "fingerprint" not in meta:
-        raise ConfigError("--out", f"{path} is damaged (no fingerprint)")
-    return meta
-
-
 @contextlib.contextmanager
 def open_study(study: Study, out_dir: str | Path, solver_id: str = SOLVER_ID):
     """Create or reopen the study directory ``out_dir``; yields a :class:`StudyState`.
@@ -387,7 +376,7 @@ def open_study(study: Study, out_dir: str | Path, solver_id: str = SOLVER_ID):
     out = ensure_output_directory(out_dir, {"command": "design sweep"})
     with _lock(out):
         fp = fingerprint(study, solver_id)
-        meta = _read_meta(out / "study.json")
+        meta = read_meta(out / "study.json", required="fingerprint")
         created = meta is None
         if meta is not None and meta["fingerprint"] != fp:
             raise ConfigError(

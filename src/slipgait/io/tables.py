@@ -20,7 +20,7 @@ from pathlib import Path
 from slipgait.errors import ConfigError
 from slipgait.io.output import atomic_file, ensure_output_directory
 
-__all__ = ["ResumableTable", "read_rows", "format_cell"]
+__all__ = ["ResumableTable", "read_rows", "read_meta", "format_cell"]
 
 
 def format_cell(v) -> str:
@@ -64,13 +64,17 @@ def read_rows(path: Path, complete_column: str | None = None) -> list[dict]:
     return rows
 
 
-def _read_meta(path: Path) -> dict | None:
+def read_meta(path: Path, required: str | None = None) -> dict | None:
+    """The JSON object of a resumable directory's metadata file (None where it does not exist
+    yet); ConfigError ``--out`` where it is damaged, or lacks the key ``required``."""
     if not path.exists():
         return None
     try:
         meta = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise ConfigError("--out", f"{path} is damaged ({exc}); remove it to start over") from None
+    if required is not None and (not isinstance(meta, dict) or required not in meta):
+        raise ConfigError("--out", f"{path} is damaged (no {required})")
     if not isinstance(meta, dict):
         raise ConfigError("--out", f"{path} is damaged (not a JSON object)")
     return meta
@@ -112,7 +116,7 @@ class ResumableTable:
         self.fingerprint = fingerprint
         self.run_id = fingerprint[:16]
         self.id_column = id_column
-        old_meta = _read_meta(self.meta_path)
+        old_meta = read_meta(self.meta_path)
         if old_meta is not None and old_meta.get("fingerprint") != fingerprint:
             raise ConfigError(
                 "--out",
