@@ -53,6 +53,7 @@ __all__ = [
     "jit",
     "announce_compiles",
     "kernel_cache_available",
+    "progress_bar",
 ]
 
 _PR_SET_PDEATHSIG = 1
@@ -107,6 +108,31 @@ def install_interrupt_handler() -> None:
         _INTERRUPTED.clear()
         with contextlib.suppress(OSError):
             signal.signal(signal.SIGTERM, _on_signal)
+
+
+def progress_bar():
+    """A rich progress bar on stderr (description, bar, done/total, elapsed and remaining
+    time) that stays on screen when it ends: the one of the long runs (design sweeps, SLIP
+    maps)."""
+    from rich.console import Console
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    return Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=Console(stderr=True),
+        transient=False,
+    )
 
 
 def interrupted() -> bool:

@@ -151,27 +151,11 @@ def run_design_sweep(args: argparse.Namespace) -> int:
 
 
 def _with_bar(state, executor, describe: str, total: int):
-    from rich.console import Console
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeElapsedColumn,
-        TimeRemainingColumn,
-    )
-
     from slipgait.design.run import run_chunks
+    from slipgait.runtime import progress_bar
 
-    columns = (
-        TextColumn("{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        TimeRemainingColumn(),
-    )
     done = sum(len(state.chunks[c]) for c in state.done)
-    with Progress(*columns, console=Console(stderr=True), transient=False) as bar:
+    with progress_bar() as bar:
         task = bar.add_task(f"design sweep ({describe})", total=total, completed=done)
         return run_chunks(
             state,

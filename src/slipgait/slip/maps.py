@@ -179,24 +179,9 @@ def _run_tasks(
         if progress:
             from concurrent.futures import as_completed
 
-            from rich.console import Console
-            from rich.progress import (
-                BarColumn,
-                MofNCompleteColumn,
-                Progress,
-                TextColumn,
-                TimeElapsedColumn,
-                TimeRemainingColumn,
-            )
+            from slipgait.runtime import progress_bar
 
-            columns = (
-                TextColumn("{task.description}"),
-                BarColumn(),
-                MofNCompleteColumn(),
-                TimeElapsedColumn(),
-                TimeRemainingColumn(),
-            )
-            with Progress(*columns, console=Console(stderr=True), transient=False) as bar:
+            with progress_bar() as bar:
                 task = bar.add_task(description, total=sum(weights))
                 for f in as_completed(futures):
                     i = index[id(f)]
