@@ -46,9 +46,7 @@ from slipgait.models.layout import FLIGHT, stance_layout
 from slipgait.simulation.hop import (
     HopProblem,
     TouchdownState,
-    simulate_flight,
     simulate_hop,
-    simulate_stance,
 )
 from slipgait.slip.model import Slip
 from slipgait.slip.running import integrate_stance
@@ -357,10 +355,7 @@ def _early_touchdown(base: HopProblem, td: TouchdownState, tf: float) -> tuple[s
 def _ballistic_guess(base: HopProblem, td: TouchdownState) -> float:
     """Flight time of the ballistic rule after the stance from ``td`` (raises on failure)."""
     problem = problem_at(base, td, None, None)
-    st = stance_layout(problem.chain.n)
-    stance, _ = simulate_stance(problem)
-    y = stance.final_state
-    _, plan = simulate_flight(problem, y[st.q], y[st.dq], stance.t1, 0.0, "plan_end")
+    _, _, _, plan = get_engine(problem.options.engine).to_plan_end(problem)
     return plan.duration
 
 
@@ -615,10 +610,7 @@ def return_map(gait: PeriodicGait, theta, dtheta) -> np.ndarray:
     problem = problem_at(
         gait.problem, TouchdownState(tuple(theta), tuple(dtheta)), gait.touchdown, None
     )
-    st = stance_layout(problem.chain.n)
-    stance, _ = simulate_stance(problem)
-    y_to = stance.final_state
-    flight, plan = simulate_flight(problem, y_to[st.q], y_to[st.dq], stance.t1, 0.0, "plan_end")
+    _, _, flight, plan = get_engine(problem.options.engine).to_plan_end(problem)
     y = flight.final_state
     q, dq, _ = flight.model.full_state(plan.duration, y)
     dq_plus, _ = problem.chain.foot_impact(q, dq, y[FLIGHT.foot_v])

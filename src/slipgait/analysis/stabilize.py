@@ -206,11 +206,9 @@ def _plan_end_hop(loop: ControlledGait, x, u, inputs):
     displacement over the cycle time, m/s) and apex rise (``v_y^2 / 2 g`` at takeoff, m)."""
     adj = dict(zip(inputs, np.asarray(u, dtype=float), strict=True))
     problem = _adjusted_problem(loop.gait, x, loop.target, loop.base, adj)
-    engine = get_engine(problem.options.engine)
     st = stance_layout(problem.chain.n)
-    stance, _ = engine.stance(problem)
+    stance, _, flight, plan = get_engine(problem.options.engine).to_plan_end(problem)
     y_to = stance.final_state
-    flight, plan = engine.flight(problem, y_to[st.q], y_to[st.dq], stance.t1, 0.0, "plan_end")
     y = flight.final_state
     q, dq, _ = flight.model.full_state(plan.duration, y)
     v = y[FLIGHT.foot_v]

@@ -733,6 +733,16 @@ class Engine(ABC):
         )
 
     # ------------------------------------------------------------ the periodic-gait map
+    def to_plan_end(self, problem: HopProblem):
+        """The stance from ``problem.touchdown`` and the flight to the end of its plan (the
+        section of the periodic-gait map and of the hop-to-hop feedback): ``(stance, slip,
+        flight, plan)``."""
+        st = stance_layout(problem.chain.n)
+        stance, slip = self.stance(problem)
+        y_to = stance.final_state
+        flight, plan = self.flight(problem, y_to[st.q], y_to[st.dq], stance.t1, 0.0, "plan_end")
+        return stance, slip, flight, plan
+
     def plan_end_residual(self, base: HopProblem, td: TouchdownState, flight_time: float):
         """Eq. 11 at the end of the flight plan for the gait (``td``, ``flight_time``).
 
@@ -742,10 +752,7 @@ class Engine(ABC):
         when the hop fails on the way.
         """
         problem = problem_at(base, td, None, flight_time)
-        st = stance_layout(problem.chain.n)
-        stance, slip = self.stance(problem)
-        y_to = stance.final_state
-        flight, plan = self.flight(problem, y_to[st.q], y_to[st.dq], stance.t1, 0.0, "plan_end")
+        stance, slip, flight, plan = self.to_plan_end(problem)
         y = flight.final_state
         q, dq, _ = flight.model.full_state(plan.duration, y)
         res = eq11_residual(q[-1], dq[-1], y[FLIGHT.foot], y[FLIGHT.foot_v], td)
