@@ -281,13 +281,14 @@ def _hops_until_failure(problem, hops, target, feedback, disturbances, on_hop, k
             nominal = fb.nominal
         elif target is not None:
             nominal = target.vector
+        step = float(dist.steps.get(k, 0.0))
         try:
             hop_problem = replace(
                 problem,
                 touchdown=touchdown,
                 target=hop_target,
-                ground_height=float(dist.steps.get(k, 0.0)),
-                planned_ground_height=float(dist.steps.get(k, 0.0)) if dist.known_steps else 0.0,
+                ground_height=step,
+                planned_ground_height=step if dist.known_steps else 0.0,
                 **over,
             )
             hop = get_engine(problem.options.engine).hop(hop_problem, t0, foot_x, ground)
