@@ -33,31 +33,18 @@ import json
 import os
 import platform
 import sys
-from dataclasses import replace
 from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
+from sustained import LABELS, rate_perturbations, run_loop  # this folder's script
 
 from slipgait.analysis.library import find_gait
 from slipgait.analysis.periodic import find_periodic_gait
 from slipgait.analysis.stabilize import ControlOptions, controlled, design_feedback
 from slipgait.errors import SimulationFailure
-from slipgait.hybrid.problem import TouchdownState
 from slipgait.io.config import default_config
-from slipgait.simulation.hop import Disturbances, simulate_hops_until_failure
-
-LABELS = ("theta1", "theta2", "theta3", "dtheta1", "dtheta2", "dtheta3")
-
-
-def _run(loop, fb, x0, hops, dist=None):
-    devs = []
-    problem = replace(loop.gait.problem, flight_time=None, touchdown=TouchdownState.from_vector(x0))
-    _, failure = simulate_hops_until_failure(
-        problem, hops, feedback=fb, disturbances=dist,
-        on_hop=lambda k, h, r: devs.append(r["deviation"]), keep=lambda k: False,
-    )  # fmt: skip
-    return devs, failure
+from slipgait.simulation.hop import Disturbances
 
 
 def measure(loop, fb) -> dict:
@@ -72,28 +59,17 @@ def measure(loop, fb) -> dict:
         for sign in (1, -1):
             x = loop.nominal.copy()
             x[j] += sign * 1e-4
-            devs, failure = _run(loop, fb, x, 2)
+            devs, failure, _ = run_loop(loop, fb, x, 2)
             key = f"{LABELS[j]}{'+' if sign > 0 else '-'}"
             gain[key] = devs[1] / 1e-4 if failure is None and len(devs) > 1 else failure.kind
     out["one_hop_gain_of_1e-4"] = gain
-    devs, failure = _run(loop, fb, loop.nominal, 200, Disturbances(1e-3, 1e-2, seed=1))
+    devs, failure, _ = run_loop(loop, fb, loop.nominal, 200, Disturbances(1e-3, 1e-2, seed=1))
     out["noise_run_200"] = {
         "completed": len(devs),
         "failure": None if failure is None else failure.kind,
         "max_deviation": float(max(devs)) if devs else None,
     }
-    rates = {}
-    for j in (3, 4, 5):
-        for sign in (1, -1):
-            x = loop.nominal.copy()
-            x[j] *= 1 + 0.1 * sign
-            devs, failure = _run(loop, fb, x, 30)
-            rates[f"{LABELS[j]} {'+' if sign > 0 else '-'}10%"] = {
-                "completed": len(devs),
-                "failure": None if failure is None else failure.kind,
-                "final_deviation": float(devs[-1]) if devs else None,
-            }
-    out["rate_perturbations"] = rates
+    out["rate_perturbations"] = rate_perturbations(loop, fb)
     return out
 
 

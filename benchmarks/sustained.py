@@ -65,7 +65,7 @@ CHECKS = (
 """The physics checks of every hop (``simulation.hop.hop_record``), their largest over a run."""
 
 
-def _run(loop, fb, x0, hops, dist=None, checks=None):
+def run_loop(loop, fb, x0, hops, dist=None, checks=None):
     """Deviation per hop, the failure, the wall time; ``checks``: a dict that receives the
     largest of each of :data:`CHECKS` over the run's hops."""
     devs = []
@@ -91,14 +91,31 @@ def ground_steps(loop, fb) -> dict:
     for known in (False, True):
         for h in (0.005, -0.005, 0.01, -0.01):
             dist = Disturbances(steps={3: h}, known_steps=known)
-            devs, failure, _ = _run(loop, fb, loop.nominal, 30, dist)
-            steps[f"{h * 1000:+.0f} mm{' known' if known else ''}"] = {
-                "completed": len(devs),
-                "failure": None if failure is None else failure.kind,
-                "failure_hop": None if failure is None else failure.hop,
-                "final_deviation": float(devs[-1]) if devs else None,
-            }
+            devs, failure, _ = run_loop(loop, fb, loop.nominal, 30, dist)
+            steps[f"{h * 1000:+.0f} mm{' known' if known else ''}"] = outcome(devs, failure)
     return steps
+
+
+def outcome(devs, failure) -> dict:
+    """What a perturbed run came to: hops completed, the failure, the final deviation."""
+    return {
+        "completed": len(devs),
+        "failure": None if failure is None else failure.kind,
+        "failure_hop": None if failure is None else failure.hop,
+        "final_deviation": float(devs[-1]) if devs else None,
+    }
+
+
+def rate_perturbations(loop, fb) -> dict:
+    """+-10 % of each touchdown rate, 30 hops each: :func:`outcome` of each run."""
+    runs = {}
+    for j in (3, 4, 5):
+        for sign in (1, -1):
+            x = loop.nominal.copy()
+            x[j] *= 1 + 0.1 * sign
+            devs, failure, _ = run_loop(loop, fb, x, 30)
+            runs[f"{LABELS[j]} {'+' if sign > 0 else '-'}10%"] = outcome(devs, failure)
+    return runs
 
 
 def measure_clearance_gait(gait, clearance: float = 0.012) -> dict:
@@ -163,14 +180,14 @@ def measure_gait(label, gait, quick: bool) -> dict:
         for sign in (1, -1):
             x = loop.nominal.copy()
             x[j] += sign * 1e-3
-            devs, failure, _ = _run(loop, fb, x, 10)
+            devs, failure, _ = run_loop(loop, fb, x, 10)
             d = np.array(devs[2:7])
             rate = float(np.exp(np.mean(np.diff(np.log(d))))) if failure is None else None
             decay[f"{LABELS[j]}{'+' if sign > 0 else '-'}"] = rate
     out["measured_decay_per_hop"] = decay
     n = 200 if quick else 1000
     checks: dict = {}
-    devs, failure, dt = _run(
+    devs, failure, dt = run_loop(
         loop, fb, loop.nominal, n, Disturbances(1e-3, 1e-2, seed=1), checks=checks
     )
     out["noise_run"] = {
@@ -182,19 +199,7 @@ def measure_gait(label, gait, quick: bool) -> dict:
         "seconds_per_hop": dt / max(len(devs), 1),
         "physics_checks_max": checks,
     }
-    big = {}
-    for j in (3, 4, 5):
-        for sign in (1, -1):
-            x = loop.nominal.copy()
-            x[j] *= 1 + 0.1 * sign
-            devs, failure, _ = _run(loop, fb, x, 30)
-            big[f"{LABELS[j]} {'+' if sign > 0 else '-'}10%"] = {
-                "completed": len(devs),
-                "failure": None if failure is None else failure.kind,
-                "failure_hop": None if failure is None else failure.hop,
-                "final_deviation": float(devs[-1]) if devs else None,
-            }
-    out["rate_perturbations"] = big
+    out["rate_perturbations"] = rate_perturbations(loop, fb)
     out["ground_steps"] = ground_steps(loop, fb)
     if not quick:
         rec = {}
