@@ -837,3 +837,29 @@ def test_report_finishes_a_half_swap_first(tmp_path, capsys):
     assert main(["report", str(dest)]) == 0
     assert (dest / "report.html").is_file() and (dest / "summary.json").is_file()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["D"]
+
+
+def test_an_interrupt_inside_a_callback_is_not_printed():
+    """A Ctrl-C that lands in a callback of compiled code (llvmlite's object cache while numba
+    compiles: seen once in CI) is 'unraisable': Python printed 'Exception ignored ...
+    Traceback'.  With the handler installed the flag carries it and nothing is printed; an
+    unraisable error of any other kind still is."""
+    code = (
+        "import os, signal\n"
+        "from slipgait.runtime import install_interrupt_handler, interrupted\n"
+        "install_interrupt_handler()\n"
+        "class Raises:\n"
+        "    def __init__(self, exc): self.exc = exc\n"
+        "    def __del__(self): raise self.exc\n"
+        "try:\n"
+        "    os.kill(os.getpid(), signal.SIGINT)\n"
+        "except KeyboardInterrupt:\n"
+        "    pass\n"
+        "assert interrupted()\n"
+        "Raises(KeyboardInterrupt())\n"
+        "Raises(ValueError('shown'))\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert "KeyboardInterrupt" not in proc.stderr
+    assert "ValueError: shown" in proc.stderr

@@ -95,8 +95,19 @@ def _on_signal(signum, frame) -> None:
     raise KeyboardInterrupt
 
 
+def _unraisable(args) -> None:
+    """sys.unraisablehook: an interrupt that arrived inside a callback of compiled code
+    (llvmlite's object cache while numba compiles) cannot propagate, and Python would print it
+    as "Exception ignored ... Traceback"; the interrupt flag carries it instead (the command
+    ends with exit 130 and its one line).  Everything else goes to Python's own hook."""
+    if isinstance(args.exc_value, KeyboardInterrupt) and _INTERRUPTED.is_set():
+        return
+    sys.__unraisablehook__(args)
+
+
 def install_interrupt_handler() -> None:
-    """SIGINT and SIGTERM set the interrupt flag and raise KeyboardInterrupt (main thread).
+    """SIGINT and SIGTERM set the interrupt flag and raise KeyboardInterrupt (main thread);
+    an interrupt raised where it cannot propagate is not printed (:func:`_unraisable`).
 
     Idempotent: a second call keeps a flag that the first one's handler has set.  Outside the
     main thread (signals cannot be handled there) it does nothing.
@@ -106,6 +117,7 @@ def install_interrupt_handler() -> None:
     with contextlib.suppress(ValueError):
         signal.signal(signal.SIGINT, _on_signal)
         _INTERRUPTED.clear()
+        sys.unraisablehook = _unraisable
         with contextlib.suppress(OSError):
             signal.signal(signal.SIGTERM, _on_signal)
 
