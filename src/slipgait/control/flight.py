@@ -230,10 +230,15 @@ class PolynomialProfile:
     def _polynomial(self, tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         a = self.coeffs
         if a.shape[1] == 4:  # the cubic, in the arithmetic of the compiled kernel
-            q = a[:, 0] + tau * (a[:, 1] + tau * (a[:, 2] + tau * a[:, 3]))
-            dq = a[:, 1] + tau * (2.0 * a[:, 2] + 3.0 * tau * a[:, 3])
-            ddq = 2.0 * a[:, 2] + 6.0 * tau * a[:, 3]
-            return q, dq, ddq
+            # per joint in Python floats (the same IEEE operations in the same order as numpy
+            # would do them on the columns, at a fraction of the cost for two joints)
+            t = float(tau)
+            q, dq, ddq = [], [], []
+            for a0, a1, a2, a3 in a.tolist():
+                q.append(a0 + t * (a1 + t * (a2 + t * a3)))
+                dq.append(a1 + t * (2.0 * a2 + 3.0 * t * a3))
+                ddq.append(2.0 * a2 + 6.0 * t * a3)
+            return np.array(q), np.array(dq), np.array(ddq)
         q = np.zeros(a.shape[0])
         dq = np.zeros(a.shape[0])
         ddq = np.zeros(a.shape[0])
@@ -371,8 +376,12 @@ class FlightDynamics:
     def full_state(self, tau: float, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(q, q', q_prescribed'') of all n angles at ``tau``."""
         qp, dqp, ddqp = self.profile.evaluate(tau)
-        q = np.append(qp, y[FLIGHT.q_top])
-        dq = np.append(dqp, y[FLIGHT.dq_top])
+        q = np.empty(qp.size + 1)
+        q[:-1] = qp
+        q[-1] = y[FLIGHT.q_top]
+        dq = np.empty(qp.size + 1)
+        dq[:-1] = dqp
+        dq[-1] = y[FLIGHT.dq_top]
         return q, dq, ddqp
 
     def solve(self, tau: float, y: np.ndarray):

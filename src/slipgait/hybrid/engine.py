@@ -649,16 +649,22 @@ class Engine(ABC):
                 break
             t_start = t_min + _RESTART_DELAY
             y_start = raw.sol(t_start)
-        ts = np.concatenate([seg.sol.ts[:-1] for seg in segments] + [segments[-1].sol.ts[-1:]])
-        sol = self.join_dense(ts, segments)
-        t_all = np.concatenate([seg.t for seg in segments])
-        y_all = np.concatenate([seg.y for seg in segments], axis=1)
         n_g = len(gs.guards)
-        t_events = [np.concatenate([seg.t_events[i] for seg in segments]) for i in range(n_g)]
-        y_events = [
-            np.concatenate([seg.y_events[i].reshape(-1, y0.size) for seg in segments])
-            for i in range(n_g)
-        ]
+        if len(segments) == 1:  # the usual flight: nothing to join (the same numbers, unjoined)
+            (seg,) = segments
+            sol, t_all, y_all = seg.sol, seg.t, seg.y
+            t_events = list(seg.t_events)
+            y_events = [seg.y_events[i].reshape(-1, y0.size) for i in range(n_g)]
+        else:
+            ts = np.concatenate([seg.sol.ts[:-1] for seg in segments] + [segments[-1].sol.ts[-1:]])
+            sol = self.join_dense(ts, segments)
+            t_all = np.concatenate([seg.t for seg in segments])
+            y_all = np.concatenate([seg.y for seg in segments], axis=1)
+            t_events = [np.concatenate([seg.t_events[i] for seg in segments]) for i in range(n_g)]
+            y_events = [
+                np.concatenate([seg.y_events[i].reshape(-1, y0.size) for seg in segments])
+                for i in range(n_g)
+            ]
         out = self.join(segments, t=t_all, y=y_all, sol=sol, t_events=t_events, y_events=y_events)
         if t_td is None:  # the last segment ended on a failure guard or at max_flight_time
             _check_step(problem, segments, t0 + float(t_all[-1]), y_all[:, -1])
@@ -673,9 +679,11 @@ class Engine(ABC):
                 ),
             )
         y_td = sol(t_td)
-        keep = t_all < t_td
-        out.t = np.append(t_all[keep], t_td)
-        out.y = np.column_stack((y_all[:, keep], y_td))
+        if not (t_all[-1] == t_td and np.array_equal(y_all[:, -1], y_td)):
+            # the touchdown is not the last point (a foot-minimum or root touchdown)
+            keep = t_all < t_td
+            out.t = np.append(t_all[keep], t_td)
+            out.y = np.column_stack((y_all[:, keep], y_td))
         out.t_events[i_td] = np.array([t_td])
         out.y_events[i_td] = y_td[None, :]
         return out

@@ -27,6 +27,7 @@ takeoff, where y_f' = 0.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -85,7 +86,7 @@ class GuardSet:
     phase: str
     guards: tuple[Guard, ...]
 
-    @property
+    @functools.cached_property  # a frozen set of guards: its names never change
     def names(self) -> tuple[str, ...]:
         return tuple(g.name for g in self.guards)
 

@@ -240,6 +240,11 @@ class PlanarChain:
         ):
             object.__setattr__(self, key, _readonly(value))
         object.__setattr__(self, "total_mass", float(m.sum()))
+        mt = np.zeros((n, n - 1))
+        for j in range(n - 1):
+            mt[j + 1, j] = 1.0
+            mt[j, j] = -1.0
+        object.__setattr__(self, "_actuation", _readonly(mt))
 
     # ---------------------------------------------------------------- constructors
     @classmethod
@@ -264,13 +269,9 @@ class PlanarChain:
 
         Joint ``j`` (between links ``j-1`` and ``j``) torque acts +1 on link ``j`` and -1 on
         link ``j-1``; for n = 3, T = (-tau_knee, tau_knee - tau_hip, tau_hip) (method.md sec. 1).
+        Read-only, built once (every stance and flight model of every hop reads it).
         """
-        n = self.n
-        mt = np.zeros((n, n - 1))
-        for j in range(n - 1):
-            mt[j + 1, j] = 1.0
-            mt[j, j] = -1.0
-        return mt
+        return self._actuation
 
     # ---------------------------------------------------------------- dynamics
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:

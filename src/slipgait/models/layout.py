@@ -41,6 +41,7 @@ Parameters of the compiled engine, :data:`PARAMS` (three links)::
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterable
 
 import numpy as np
@@ -108,11 +109,13 @@ class Layout:
         return f"Layout({', '.join(f'{n}[{s}]' for n, s in self.fields)})"
 
 
+@functools.cache  # one Layout per chain size (a layout is never changed)
 def stance_layout(n: int) -> Layout:
     """The stance state of an ``n``-link chain: (q, dq, r, phi, dr, dphi)."""
     return Layout((("q", n), ("dq", n), ("r", 1), ("phi", 1), ("dr", 1), ("dphi", 1)))
 
 
+@functools.cache
 def touchdown_layout(n: int) -> Layout:
     """The touchdown state of an ``n``-link chain (foot at rest on the ground): (q, dq)."""
     return Layout((("q", n), ("dq", n)))

@@ -21,6 +21,7 @@ two agree (tests/test_fast.py).
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from collections.abc import Mapping
@@ -38,15 +39,20 @@ from slipgait.engines.fast.integrate import (
     dense_eval,
     dense_eval_many,
     dop853,
+    dop853_general,
+    dop853_paper,
 )
 from slipgait.engines.fast.kernels import (
     FLIGHT,
+    FLIGHT_CUBIC,
     GUARDS_PLAN_END,
     GUARDS_STANCE,
     GUARDS_TOUCHDOWN,
     STANCE,
     _chain_terms,
     compile_same,
+    flight_kind,
+    flight_kind_of,
     flight_solve,
     lowest_joint,
     pack_parameters,
@@ -201,12 +207,22 @@ class CompiledOdeResult:
         return self.status >= 0
 
 
+@functools.cache
+def _no_events(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The (0,) and (0, n) event arrays of a guard that did not fire (empty, so shared)."""
+    t, y = np.empty(0), np.empty((0, n))
+    t.setflags(write=False)
+    y.setflags(write=False)
+    return t, y
+
+
 def _wrap(out, guard_set: int, dense: bool) -> CompiledOdeResult:
     status, event, ts, ys, d_t, d_h, d_y, d_F, nfev, nsteps = out
     n = ys.shape[1]
     n_guards = len(GUARD_SETS[guard_set].guards)
-    t_events = [np.empty(0) for _ in range(n_guards)]
-    y_events = [np.empty((0, n)) for _ in range(n_guards)]
+    none_t, none_y = _no_events(n)
+    t_events = [none_t] * n_guards
+    y_events = [none_y] * n_guards
     if status == 1:
         t_events[event] = ts[-1:].copy()
         y_events[event] = ys[-1:].copy()
@@ -430,9 +446,9 @@ def _plan_end_core(p, x, tf_fixed, rtol, atol, max_step, max_stance_time, n, mar
     y0[S_PHI] = psi
     y0[S_DR] = drho
     y0[S_DPHI] = dpsi
-    # typed (not literal) arguments: the same compiled dop853 as the Python callers use
+    # typed (not literal) arguments: the same compiled integrators as the Python callers use
     dense = np.bool_(n > 1)
-    st = dop853(
+    st = dop853_paper(
         np.int64(STANCE), np.int64(GUARDS_STANCE), p, 0.0, y0, max_stance_time, rtol, atol,
         max_step, dense,
     )  # fmt: skip
@@ -448,10 +464,16 @@ def _plan_end_core(p, x, tf_fixed, rtol, atol, max_step, max_stance_time, n, mar
     _, _, _, af, _ = flight_solve(p, 0.0, yf0[F_QTOP], yf0[F_DQTOP])
     if not af[1] > 0.0:
         return 2, res
-    fl = dop853(
-        np.int64(FLIGHT), np.int64(GUARDS_PLAN_END), p, 0.0, yf0, tf, rtol, atol, max_step,
-        dense,
-    )  # fmt: skip
+    if flight_kind(p) == FLIGHT_CUBIC:
+        fl = dop853_paper(
+            np.int64(FLIGHT_CUBIC), np.int64(GUARDS_PLAN_END), p, 0.0, yf0, tf, rtol, atol,
+            max_step, dense,
+        )  # fmt: skip
+    else:
+        fl = dop853_general(
+            np.int64(FLIGHT), np.int64(GUARDS_PLAN_END), p, 0.0, yf0, tf, rtol, atol,
+            max_step, dense,
+        )  # fmt: skip
     if fl[0] != 0:
         return 2, res
     y = fl[3][-1]
@@ -604,7 +626,10 @@ class CompiledEngine(Engine):
 
     def integrate(self, problem, model, guard_set, t_start, y0, t_bound):
         opt = problem.options
-        kind = STANCE if GUARD_SETS[guard_set].phase == "stance" else FLIGHT
+        if GUARD_SETS[guard_set].phase == "stance":
+            kind = STANCE
+        else:
+            kind = flight_kind_of(model.params)
         out = dop853(
             kind, guard_set, model.params, float(t_start), np.ascontiguousarray(y0, dtype=float),
             float(t_bound), opt.rtol, opt.atol, opt.max_step, True,

@@ -35,12 +35,33 @@ import math
 import numpy as np
 from scipy.integrate._ivp import dop853_coefficients as _dop
 
-from slipgait.engines.fast.kernels import guard_direction, guard_value, guards, n_guards, rhs
+from slipgait.engines.fast.kernels import (
+    FLIGHT,
+    RHS_GENERAL,
+    RHS_PAPER,
+    compile_same,
+    guard_direction,
+    guard_value,
+    guards,
+    n_guards,
+)
 from slipgait.runtime import jit
 
-__all__ = ["dop853", "dense_eval", "dense_eval_many", "brentq_guard", "STATUS_FAILED"]
+__all__ = [
+    "dop853",
+    "dop853_paper",
+    "dop853_general",
+    "dense_eval",
+    "dense_eval_many",
+    "brentq_guard",
+    "STATUS_FAILED",
+]
 
 _jit = jit(nogil=True, error_model="numpy")
+
+rhs = None
+"""The phase's right-hand side ``(t, y, p, out)``: bound in each compiled copy of the
+functions below (:func:`_integrator`); they are never called as they stand."""
 
 _NS = _dop.N_STAGES  # 12
 _NSE = _dop.N_STAGES_EXTENDED  # 16
@@ -71,7 +92,6 @@ def _rms(v):
     return math.sqrt(acc) / math.sqrt(v.shape[0])
 
 
-@_jit
 def _initial_step(kind, p, t0, y0, f0, t_bound, max_step, rtol, atol, work, f1):
     """scipy.integrate._ivp.common.select_initial_step for an error estimator of order 7."""
     n = y0.shape[0]
@@ -102,7 +122,6 @@ def _initial_step(kind, p, t0, y0, f0, t_bound, max_step, rtol, atol, work, f1):
     return min(100.0 * h0, h1, interval, max_step)
 
 
-@_jit
 def _rk_step(kind, p, t, y, h, K, work, y_new):
     """One DOP853 step of size h from (t, y) with K[0] = f(t, y); K[12] = f(t + h, y_new)."""
     n = y.shape[0]
@@ -145,7 +164,6 @@ def _error_norm(K, h, y, y_new, rtol, atol):
     return abs(h) * e5 / math.sqrt((e5 + 0.01 * e3) * n)
 
 
-@_jit
 def _dense_coefficients(kind, p, t_old, h, y_old, y, f, K, work, F):
     """The 7 interpolant rows of the step (t_old, t_old + h) into F (Dop853DenseOutput)."""
     n = y.shape[0]
@@ -193,8 +211,7 @@ def _grow(a, rows):
     return b
 
 
-@_jit
-def dop853(kind, gset, p, t0, y0, t_bound, rtol, atol, max_step, dense):
+def _dop853(kind, gset, p, t0, y0, t_bound, rtol, atol, max_step, dense):
     """Integrate phase ``kind`` from (t0, y0) toward ``t_bound`` until a guard of ``gset`` fires.
 
     Returns ``(status, event, ts, ys, t_old, h, y_old, F, nfev, nsteps)``:
@@ -458,3 +475,37 @@ def brentq_guard(gset, which, p, bp, d_t, d_h, d_y, d_F, xa, xb, xtol, rtol):
             xcur += delta if sbis > 0 else -delta
         fcur = _guard_on_dense(gset, which, p, bp, d_t, d_h, d_y, d_F, xcur, work)
     return xcur, False
+
+
+def _integrator(phase_rhs, name: str):
+    """:func:`_dop853` and its steps compiled on the right-hand side ``phase_rhs``."""
+    steps = {
+        fn.__name__: compile_same(fn, name, _jit, rhs=phase_rhs)
+        for fn in (_initial_step, _rk_step, _dense_coefficients)
+    }
+    return compile_same(_dop853, name, _jit, rhs=phase_rhs, **steps)
+
+
+dop853_paper = _integrator(RHS_PAPER, "paper")
+"""The integrator of the stance and of the cubic flight without a hold (FLIGHT_CUBIC)."""
+dop853_general = _integrator(RHS_GENERAL, "general")
+"""The integrator of a flight on any profile (FLIGHT; and of the stance, unused)."""
+
+
+def dop853(kind, gset, p, t0, y0, t_bound, rtol, atol, max_step, dense):
+    """Integrate phase ``kind`` from (t0, y0) toward ``t_bound`` until a guard of ``gset``
+    fires: ``kind`` STANCE or FLIGHT_CUBIC on :data:`dop853_paper`, FLIGHT on
+    :data:`dop853_general` (compiled callers call those two directly).
+
+    Returns ``(status, event, ts, ys, t_old, h, y_old, F, nfev, nsteps)``:
+
+    * ``status``: 0 reached ``t_bound``, 1 a terminal event, -1 step size underflow;
+    * ``event``: index of the guard that fired (-1 none);
+    * ``ts`` (m,), ``ys`` (m, n): the start, the end of each accepted step, and the event
+      instant last (state from the interpolant), as solve_ivp's ``t`` and ``y.T``;
+    * ``t_old``, ``h``, ``y_old`` (k, n), ``F`` (k, 7, n): the interpolant of each step (every
+      step with ``dense``, otherwise none), as Dop853DenseOutput;
+    * ``nfev`` right-hand side evaluations, ``nsteps`` accepted steps.
+    """
+    integrator = dop853_general if kind == FLIGHT else dop853_paper
+    return integrator(kind, gset, p, t0, y0, t_bound, rtol, atol, max_step, dense)

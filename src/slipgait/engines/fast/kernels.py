@@ -105,12 +105,17 @@ __all__ = [
     "flight_solve",
     "touchdown_polar",
     "rhs",
+    "RHS_PAPER",
+    "RHS_GENERAL",
     "guards",
     "guard_value",
     "n_guards",
     "guard_direction",
     "STANCE",
     "FLIGHT",
+    "FLIGHT_CUBIC",
+    "flight_kind",
+    "flight_kind_of",
     "GUARDS_STANCE",
     "GUARDS_TOUCHDOWN",
     "GUARDS_PLAN_END",
@@ -124,21 +129,23 @@ _jit = jit(nogil=True, error_model="numpy")
 """The hot path: IEEE division (inf/NaN, as numpy) instead of Python's ZeroDivisionError."""
 
 
-def compile_same(fn, **resolved):
+def compile_same(fn, variant: str = "", compiler=None, **resolved):
     """Compile the function ``fn`` itself with numba (``runtime.jit(nogil=True)``: cached).
 
     A copy of the function object shares ``fn``'s code; only the global names in ``resolved``
     (other kernels that ``fn`` calls) are bound to their compiled versions, so numba compiles
-    exactly the reference formula.  The cache lives beside ``fn``'s source file and is
-    invalidated when that file changes.
+    exactly the reference formula.  ``variant`` names one of several copies of ``fn`` bound
+    to different kernels (``fn.__qualname__ + "__" + variant``: numba keys its cache by the
+    name, so each copy has its own); ``compiler`` replaces the jit decorator.  The cache lives
+    beside ``fn``'s source file and is invalidated when that file changes.
     """
     glb = dict(fn.__globals__)
     glb.update(resolved)
     clone = types.FunctionType(fn.__code__, glb, fn.__name__, fn.__defaults__, fn.__closure__)
-    clone.__qualname__ = fn.__qualname__
+    clone.__qualname__ = fn.__qualname__ + (f"__{variant}" if variant else "")
     clone.__module__ = fn.__module__
     clone.__doc__ = fn.__doc__
-    return _jit_like_reference(clone)
+    return (compiler or _jit_like_reference)(clone)
 
 
 # ----------------------------------------------------------- the reference kernels, compiled
@@ -159,6 +166,7 @@ spring_force = _jit_like_reference(linear_spring_force)
 # ------------------------------------------------------------------- phases, guard sets
 STANCE = 0
 FLIGHT = 1
+FLIGHT_CUBIC = 2
 GUARDS_STANCE = GS_STANCE
 GUARDS_TOUCHDOWN = GS_TOUCHDOWN
 GUARDS_PLAN_END = GS_PLAN_END
@@ -459,6 +467,38 @@ def plan_profile(p, tau):
 
 
 @_jit
+def plan_profile_cubic(p, tau):
+    """:func:`plan_profile` for the paper's cubic without a hold, in the arithmetic of its
+    cubic branch (the flight phase ``FLIGHT_CUBIC``; see :func:`flight_kind`)."""
+    a = P_PLAN
+    q0 = p[a] + tau * (p[a + 1] + tau * (p[a + 2] + tau * p[a + 3]))
+    dq0 = p[a + 1] + tau * (2.0 * p[a + 2] + 3.0 * tau * p[a + 3])
+    ddq0 = 2.0 * p[a + 2] + 6.0 * tau * p[a + 3]
+    b = P_PLAN + PLAN_COEFFS
+    q1 = p[b] + tau * (p[b + 1] + tau * (p[b + 2] + tau * p[b + 3]))
+    dq1 = p[b + 1] + tau * (2.0 * p[b + 2] + 3.0 * tau * p[b + 3])
+    ddq1 = 2.0 * p[b + 2] + 6.0 * tau * p[b + 3]
+    return q0, q1, dq0, dq1, ddq0, ddq1
+
+
+def flight_kind_of(p):
+    """The flight phase of the plan packed in ``p``: ``FLIGHT_CUBIC`` for the paper's cubic
+    without a hold, ``FLIGHT`` (any degree, the hold) otherwise.  The stance and the cubic
+    flight share one compiled integrator, a FLIGHT has its own
+    (:mod:`~slipgait.engines.fast.integrate`): the general profile, compiled into the one
+    right-hand side of every phase, made the cubic's flight ~12 % slower and the stance ~5 %
+    (measured 2026-12-15, compiled DOP853 of one default hop) where it was never taken."""
+    if p[P_PLAN_DEGREE] == 3.0 and p[P_HOLD] == 0.0:
+        return FLIGHT_CUBIC
+    return FLIGHT
+
+
+flight_kind = _jit(flight_kind_of)
+""":func:`flight_kind_of` compiled (for the fused kernels; Python calls the function itself,
+one compiled function fewer to load at a cold start)."""
+
+
+@_jit
 def flight_solve(p, tau, q3, dq3):
     r"""Flight accelerations and torques (eqs. 8-10), as :meth:`FlightDynamics.solve
     <slipgait.control.flight.FlightDynamics.solve>`; the foot state does not enter.
@@ -495,9 +535,11 @@ def flight_solve(p, tau, q3, dq3):
     return (qp0, qp1, q3), (dqp0, dqp1, dq3), (ddqp0, ddqp1, ddq3), (afx, afy), (u0, u1)
 
 
-@_jit
 def rhs(kind, t, y, p, out):
-    """Right-hand side of phase ``kind`` (STANCE or FLIGHT) into ``out``."""
+    """Right-hand side of phase ``kind`` (STANCE or a flight) into ``out``.
+
+    Compiled twice (:data:`RHS_PAPER`, :data:`RHS_GENERAL`), each copy carrying one flight
+    profile, so that each integrator carries only the equations it integrates."""
     if kind == STANCE:
         ddq, _, _, sacc, _ = stance_control(
             p, y[S_Q], y[S_Q + 1], y[S_Q + 2], y[S_DQ], y[S_DQ + 1], y[S_DQ + 2], y[S_R],
@@ -518,6 +560,16 @@ def rhs(kind, t, y, p, out):
         out[F_Y] = y[F_VY]
         out[F_VX] = af[0]
         out[F_VY] = af[1]
+
+
+flight_solve_cubic = compile_same(
+    flight_solve.py_func, "cubic", _jit, plan_profile=plan_profile_cubic
+)
+"""flight_solve on :func:`plan_profile_cubic`."""
+RHS_PAPER = compile_same(rhs, "paper", _jit, flight_solve=flight_solve_cubic)
+"""The right-hand side of the stance and of the FLIGHT_CUBIC flight."""
+RHS_GENERAL = compile_same(rhs, "general", _jit)
+"""The right-hand side of the stance and of the FLIGHT flight (any profile, the hold)."""
 
 
 @_jit
