@@ -42,7 +42,9 @@ from slipgait.engines.fast.kernels import (
     compile_same,
     guard_direction,
     guard_value,
+    guard_value_paper,
     guards,
+    guards_paper,
     n_guards,
 )
 from slipgait.runtime import jit
@@ -477,16 +479,22 @@ def brentq_guard(gset, which, p, bp, d_t, d_h, d_y, d_F, xa, xb, xtol, rtol):
     return xcur, False
 
 
-def _integrator(phase_rhs, name: str):
-    """:func:`_dop853` and its steps compiled on the right-hand side ``phase_rhs``."""
+def _integrator(phase_rhs, name: str, guard_kernels=None):
+    """:func:`_dop853` and its steps compiled on the right-hand side ``phase_rhs`` (and, given
+    ``guard_kernels = (guard_value, guards)``, on those guard kernels)."""
     steps = {
         fn.__name__: compile_same(fn, name, _jit, rhs=phase_rhs)
         for fn in (_initial_step, _rk_step, _dense_coefficients)
     }
+    if guard_kernels is not None:
+        value, every = guard_kernels
+        on_dense = compile_same(_guard_on_dense.py_func, name, _jit, guard_value=value)
+        root = compile_same(brentq_guard.py_func, name, _jit, _guard_on_dense=on_dense)
+        steps.update(guards=every, brentq_guard=root)
     return compile_same(_dop853, name, _jit, rhs=phase_rhs, **steps)
 
 
-dop853_paper = _integrator(RHS_PAPER, "paper")
+dop853_paper = _integrator(RHS_PAPER, "paper", (guard_value_paper, guards_paper))
 """The integrator of the stance and of the cubic flight without a hold (FLIGHT_CUBIC)."""
 dop853_general = _integrator(RHS_GENERAL, "general")
 """The integrator of a flight on any profile (FLIGHT; and of the stance, unused)."""

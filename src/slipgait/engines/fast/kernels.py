@@ -109,6 +109,8 @@ __all__ = [
     "RHS_GENERAL",
     "guards",
     "guard_value",
+    "guard_value_paper",
+    "guards_paper",
     "n_guards",
     "guard_direction",
     "STANCE",
@@ -622,3 +624,11 @@ def guards(gset, t, y, p, out):
     """All guards of set ``gset`` at (t, y) into ``out``."""
     for i in range(n_guards(gset)):
         out[i] = guard_value(gset, i, t, y, p)
+
+
+guard_value_paper = compile_same(
+    guard_value.py_func, "paper", _jit, plan_profile=plan_profile_cubic
+)
+"""guard_value for the stance and the FLIGHT_CUBIC flight (the cubic plan's profile)."""
+guards_paper = compile_same(guards.py_func, "paper", _jit, guard_value=guard_value_paper)
+"""guards on :data:`guard_value_paper`."""
