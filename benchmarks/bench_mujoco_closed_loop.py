@@ -14,6 +14,9 @@ and without the hop-to-hop stabilizer, and prints one JSON object per run and a 
   limit of 1.2 N m, sensor noise (1e-3 rad, 1e-2 rad/s), a 1 kHz control rate (zero-order
   hold) with a 1-step delay.
 
+``--momentum-gain K`` and ``--foot-motion frame`` run every scenario with those stance options
+of :class:`slipgait.control.hopper.HopperGains` (default: off, the paper's stance).
+
 ``--contact`` chooses the contact of every run: MuJoCo's default (the headline), ``firm``
 (1 ms) or ``stiff`` (0.1 ms, with a 5e-5 s step).
 
@@ -143,6 +146,18 @@ def main() -> None:
     ap.add_argument("--no-open-loop", action="store_true", help="skip the runs without feedback")
     ap.add_argument("--sweep", choices=("contact", "timestep"), help="a sweep instead (above)")
     ap.add_argument(
+        "--momentum-gain",
+        type=float,
+        default=0.0,
+        help="HopperGains.momentum_gain, 1/s (the stance's angular momentum regulation; 0: off)",
+    )
+    ap.add_argument(
+        "--foot-motion",
+        choices=("pinned", "frame"),
+        default="pinned",
+        help="HopperGains.foot_motion (the stance on the foot's measured motion)",
+    )
+    ap.add_argument(
         "--contact",
         choices=("default", "firm", "stiff"),
         default="default",
@@ -150,10 +165,12 @@ def main() -> None:
     )
     args = ap.parse_args()
 
+    from slipgait.control.hopper import HopperGains
     from slipgait.io.config import default_config
     from slipgait.jobs.validate import run_closed_loop_job
 
     config = default_config()
+    gains = HopperGains(momentum_gain=args.momentum_gain, foot_motion=args.foot_motion)
     root = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="bench_mujoco_"))
     root.mkdir(parents=True, exist_ok=True)
     if args.sweep:
@@ -180,6 +197,7 @@ def main() -> None:
                 config,
                 root / tag,
                 settings=settings,
+                gains=gains,
                 stabilizer=stab,
                 figures=False,
                 animation=False,
@@ -189,6 +207,8 @@ def main() -> None:
             row = {
                 "run": tag,
                 "stabilizer": s["stabilizer"],
+                "momentum_gain_1_s": gains.momentum_gain,
+                "foot_motion": gains.foot_motion,
                 "contact": s["settings"]["contact"]["preset"],
                 "control_rate_hz": s["control_rate_hz"],
                 "hops_requested": s["hops_requested"],

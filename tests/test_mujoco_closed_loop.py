@@ -432,3 +432,71 @@ def test_stabilized_loop_on_firm_contact(gait, loop_and_feedback):
         # MuJoCo steps (5e-4 s each): the soft contact pushes from the first penetration, so
         # the 0.5 N that marks touchdown may come a step early (observed up to 0.56 ms)
         assert abs(r["touchdown_time_error_s"]) <= 2 * 5e-4 + 1e-9
+
+
+# =============================================================================================
+# 5. The stance options for a soft contact: angular momentum regulation, the foot's frame
+# =============================================================================================
+
+
+def _ground_moment(chain, q, dq, u):
+    """dL/dt about the CoM in our model (foot pinned at the origin) under the torques u: the
+    moment (f - c) x F of the ground force F = M (c'' + g) applied at the foot."""
+    ddq = chain.stance_acceleration(q, dq, chain.actuation @ u)
+    f = chain.ground_force(q, dq, ddq)
+    c = chain.com(q)
+    return -(c[0] * f[1] - c[1] * f[0])
+
+
+@pytest.mark.parametrize("gain", [0.0, 300.0])
+def test_momentum_regulation_gives_the_ground_force_its_moment(gait, nominal, gain):
+    """A joint-rate change in the null space of the CoM Jacobian leaves the CoM on the SLIP
+    (no tracking error) but changes L; the controller's torques then make our model's ground
+    force turn L back at the rate K_L (L_td - L) (zero without regulation: the central SLIP
+    force of the paper)."""
+    chain = gait.problem.chain
+    x = gait.touchdown.vector
+    q, dq = x[:3], x[3:]
+    ctl = HoppingController(chain, nominal, HopperGains(momentum_gain=gain))
+    ctl.reset(0.0, q, dq)
+    z = np.linalg.svd(chain.com_jacobian(q))[2][-1]  # J_c z = 0
+    dq2 = dq + 0.5 * z / np.linalg.norm(z)
+    np.testing.assert_allclose(chain.com_velocity(q, dq2), chain.com_velocity(q, dq), atol=1e-12)
+    l_td = chain.angular_momentum_about_com(q, dq)
+    l_now = chain.angular_momentum_about_com(q, dq2)
+    assert abs(l_now - l_td) > 1e-5  # the perturbation is an angular momentum error
+    u = ctl.torques(0.0, q, dq2, (0.0, 0.0), (0.0, 0.0), True)
+    moment = _ground_moment(chain, q, dq2, u)
+    # exact in our model up to rounding (the moment is ~1e-2 N m with the gain, 0 without)
+    assert moment == pytest.approx(gain * (l_td - l_now), rel=1e-8, abs=1e-12)
+
+
+def test_foot_frame_slip_on_a_resting_foot_is_the_papers_slip(gait, nominal):
+    """With the foot at rest (our model's stance) the SLIP integrated alongside (RK4 at the
+    control rate, no foot acceleration) is the paper's SLIP integrated once (DOP853): within
+    1e-9 m and rad, 2e-8 m/s and rad/s, over 40 ms of stance at 2 kHz (RK4's error at a step
+    of ~0.02 of the SLIP's period; observed 5e-9 m/s); the torques within 1e-5 N m (Kd = 100
+    1/s on those rate differences)."""
+    chain = gait.problem.chain
+    x = gait.touchdown.vector
+    q, dq = x[:3], x[3:]
+    pinned = HoppingController(chain, nominal)
+    frame = HoppingController(chain, nominal, HopperGains(foot_motion="frame"))
+    for c in (pinned, frame):
+        c.reset(0.0, q, dq)
+    for k in range(1, 81):
+        t = k * 5e-4
+        u_p = pinned.torques(t, q, dq, (0.0, 0.0), (0.0, 0.0), True)
+        u_f = frame.torques(t, q, dq, (0.0, 0.0), (0.0, 0.0), True)
+        s_f, s_p = frame.slip_state(t), pinned.slip_state(t)
+        np.testing.assert_allclose(s_f[:2], s_p[:2], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(s_f[2:], s_p[2:], rtol=0, atol=2e-8)
+        np.testing.assert_allclose(u_f, u_p, rtol=0, atol=1e-5)
+    assert frame.phase == pinned.phase == "stance"
+
+
+def test_stance_options_reject_bad_values():
+    with pytest.raises(ConfigError, match="foot_motion"):
+        HopperGains(foot_motion="sliding")
+    with pytest.raises(ConfigError, match="momentum_gain"):
+        HopperGains(momentum_gain=-1.0)

@@ -32,6 +32,20 @@ copied:
   would give the same function of time at more cost.  At each control instant the
   synchronization torques (eqs. 20-33, :meth:`SynchronizationController.control`) are computed
   from the *measured* ``(q, q')`` and the SLIP's state at the time since the touchdown.
+* **Stance on a moving foot, angular momentum** (options of :class:`HopperGains`, off by
+  default: the paper's stance above, bit for bit).  On a soft contact the foot sinks and
+  creeps, so the ground force ``m (c'' + g)`` with ``c = f + p`` (``p`` the CoM about the
+  foot, which eqs. 18-19 control) carries ``m f''``: it is off the leg and has a moment about
+  the CoM, which changes the centroidal angular momentum ``L`` our model's central SLIP force
+  keeps.  ``foot_motion="frame"``: the foot's acceleration ``a_f`` (finite difference of its
+  measured velocity between control instants) enters the joint rows of the free chain's
+  dynamics (eq. 8; the contact force acts on the foot's coordinates only),
+  ``D q'' + N + M J_c^T a_f = Mt u``, and the SLIP, integrated alongside in the foot's frame
+  (``p'' = F/m e_r - g e_y - a_f``), so that the ground force is the spring's, along the leg.
+  ``momentum_gain = K_L > 0``: a tangential acceleration ``a_t = K_L (L_td - L) / (m r)`` of
+  the reference (the SLIP integrated alongside) gives the ground force the moment ``m r a_t``
+  about the CoM, ``L' = K_L (L_td - L)``, ``L_td`` the momentum of the touchdown state the
+  feedback saw (what our model's stance keeps).
 * **Takeoff**: when the controller's SLIP reaches its takeoff (the spring back at rest
   length: the SLIP's ground force, and so the tracked one, is zero there), or earlier when the
   contact has been lost after at least ``min_stance_fraction`` of the SLIP's stance.  The
@@ -92,16 +106,21 @@ from slipgait.control.stabilizer import HopFeedback
 from slipgait.control.sync import SyncGains, SynchronizationController, slip_initial_state
 from slipgait.errors import ConfigError, SimulationFailure
 from slipgait.models.chain import PlanarChain, flight_mass_matrix
+from slipgait.models.geometry import polar_maps
 from slipgait.models.layout import FLIGHT, state_labels, touchdown_layout
 from slipgait.slip.model import Slip
 
 __all__ = [
+    "FOOT_MOTIONS",
     "RECOMMENDED_STANCE_GAINS",
     "HopperGains",
     "NominalGait",
     "ContactSensor",
     "HoppingController",
 ]
+
+FOOT_MOTIONS = ("pinned", "frame")
+"""How the stance treats the foot (:attr:`HopperGains.foot_motion`)."""
 
 RECOMMENDED_STANCE_GAINS = SyncGains(kp=2500.0, kd=100.0)
 """Error poles of the synchronization at -50 1/s (double): an error decays by e^-3.4 within
@@ -132,16 +151,37 @@ class HopperGains:
     impact_estimate : bool
         Bring the measured touchdown rates to the post-impact rates of our plastic impact
         model before the feedback and the SLIP see them.
+    foot_motion : str
+        How the stance treats the foot (:data:`FOOT_MOTIONS`; module docstring, "Stance on a
+        moving foot"): ``"pinned"`` (the paper's: the foot fixed, the SLIP integrated once at
+        the touchdown) or ``"frame"`` (the foot's measured acceleration in the feedback
+        linearization and in the SLIP, integrated alongside in the foot's frame).
+    momentum_gain : float
+        1/s; > 0: the stance regulates the centroidal angular momentum ``L`` (measured from
+        ``(q, q')``) to its value at the touchdown (the value our model's central SLIP force
+        keeps, and the feedback's design assumes) with a tangential acceleration of the
+        reference, ``a_t = K_L (L_td - L) / (m r)`` along ``e_phi``: the ground force then has
+        the moment ``m r a_t`` about the CoM, ``L' = K_L (L_td - L)``.  The SLIP is then
+        integrated alongside (as with ``"frame"``) so that the tracking PD does not cancel it.
+        0 (default): off.
     """
 
     stance: SyncGains = RECOMMENDED_STANCE_GAINS
     flight_kp: float = 1.0e4
     flight_kd: float = 200.0
     impact_estimate: bool = True
+    foot_motion: str = "pinned"
+    momentum_gain: float = 0.0
 
     def __post_init__(self) -> None:
         _check_gain("controller.flight_kp", self.flight_kp)
         _check_gain("controller.flight_kd", self.flight_kd)
+        _check_gain("controller.momentum_gain", self.momentum_gain)
+        if self.foot_motion not in FOOT_MOTIONS:
+            raise ConfigError(
+                "controller.foot_motion",
+                f"expected one of {', '.join(FOOT_MOTIONS)}, got {self.foot_motion!r}",
+            )
 
 
 @dataclass(frozen=True)
@@ -239,6 +279,12 @@ class _Stance:
     end_state: np.ndarray
     last_t: float = math.nan
     last_state: np.ndarray | None = None
+    nominal_duration: float = math.nan  # s, the pinned SLIP's stance (lost-contact rule)
+    live: np.ndarray | None = None  # "frame": the SLIP integrated alongside, at live_t
+    live_t: float = math.nan
+    foot_acceleration: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    tangential: float = 0.0  # m/s^2, the momentum regulation's a_t (held between instants)
+    momentum_target: float = 0.0  # kg m^2/s, L at the touchdown (q, q'^+)
 
 
 @dataclass
@@ -409,7 +455,17 @@ class HoppingController:
             sol=raw.sol,
             duration=duration,
             end_state=raw.y[:, -1].copy(),
+            nominal_duration=duration,
         )
+        if self.gains.foot_motion == "frame" or self.gains.momentum_gain > 0:
+            # the SLIP integrated alongside (its inputs: the foot's measured acceleration, the
+            # momentum regulation) from the touchdown state the feedback saw; its takeoff is
+            # found as it is integrated
+            st = self._stance
+            st.live = np.array(s0, dtype=float)
+            st.live_t = t
+            st.duration = math.inf
+            st.momentum_target = ch.angular_momentum_about_com(q, dq_plus)
         self._flight = None
         self.phase = "stance"
         self._ground_seen = cause in ("contact", "reset")
@@ -513,6 +569,11 @@ class HoppingController:
             return None
         if st.last_t == t:  # the controller and its reader ask for the same instant
             return st.last_state
+        if st.live is not None:
+            # between control instants: the SLIP carried on with the last foot acceleration
+            s = self._advance(st, t - st.live_t, st.foot_acceleration, st.tangential)
+            st.last_t, st.last_state = t, s
+            return s
         tau = t - st.t0
         if tau >= st.duration or tau > self.max_stance_time:
             s = st.end_state.copy() if math.isinf(st.duration) else st.sol(st.duration)
@@ -559,12 +620,16 @@ class HoppingController:
             if contact and not self._ground_seen:  # the ground: where the foot first touched
                 self.ground = float(foot[1])
                 self._ground_seen = True
-            lost = (not contact) and tau >= self.min_stance_fraction * st.duration
+            if self.gains.foot_motion != "pinned":
+                self._measure_foot(t, foot_velocity)
+            if st.live is not None:
+                self._commit(st, t)
+            lost = (not contact) and tau >= self.min_stance_fraction * st.nominal_duration
             if tau >= st.duration or lost:
                 cause = "slip" if tau >= st.duration else "contact_lost"
                 self._takeoff(t, q, dq, foot, foot_velocity, cause)
             else:
-                return st.sync.control(q, dq, self.slip_state(t)).torque
+                return self._stance_torque(st, t, q, dq)
         fl = self._flight
         tau = t - fl.t0
         if not contact:
@@ -573,12 +638,102 @@ class HoppingController:
             tau >= fl.plan.duration and float(foot[1]) - self.ground <= self.landing_tolerance
         ):
             self._touchdown(t, q, dq, foot, foot_velocity, "contact" if contact else "plan_end")
-            return self._stance.sync.control(q, dq, self.slip_state(t)).torque
+            if self.gains.foot_motion != "pinned":
+                self._measure_foot(t, foot_velocity)
+            return self._stance_torque(self._stance, t, q, dq)
+        if self.gains.foot_motion != "pinned":
+            self._measure_foot(t, foot_velocity)
         y = FLIGHT.empty()
         y[FLIGHT.q_top], y[FLIGHT.dq_top] = q[-1], dq[-1]
         y[FLIGHT.foot], y[FLIGHT.foot_v] = foot, foot_velocity
         _, _, _, _, u = fl.dynamics.solve(tau, y)
         return u + self._flight_correction(q, dq, fl.plan, tau)
+
+    # ------------------------------------------------------- stance on a moving foot
+    def _measure_foot(self, t: float, foot_velocity) -> None:
+        """The foot's acceleration: the finite difference of its measured velocity between
+        two control instants (the mean acceleration over that interval), kept in the stance
+        in progress."""
+        v = np.array(foot_velocity, dtype=float)
+        prev = getattr(self, "_foot_prev", None)
+        self._foot_prev = (t, v)
+        st = self._stance
+        if prev is None or st is None or not t > prev[0]:
+            return
+        st.foot_acceleration = (v - prev[1]) / (t - prev[0])
+
+    def _advance(self, st: _Stance, h: float, a_f: np.ndarray, a_t: float) -> np.ndarray:
+        """The SLIP in the foot's frame over ``h`` s with the foot's acceleration ``a_f`` and
+        the momentum regulation's tangential acceleration ``a_t`` held: the mass relative to a
+        foot accelerating at ``a_f`` feels ``-a_f``::
+
+            r''   = (eq. 14) - a_f . e_r,      phi'' = (eq. 15) + (a_t - a_f . e_phi) / r,
+            e_r = (sin phi, cos phi),  e_phi = (cos phi, -sin phi)
+
+        One classical RK4 step (hand-written: the input changes at every control instant, and
+        ``solve_ivp``'s set-up per 0.5 ms step costs more than the controller's budget; the
+        step is ~0.02 of the SLIP's period, its error ~1e-9 of the state)."""
+        s0 = st.live
+        if not h > 0:
+            return s0.copy()
+        ax, ay = float(a_f[0]), float(a_f[1])
+
+        def rhs(s):
+            d = st.slip.rhs(0.0, s)
+            sp, cp = math.sin(s[1]), math.cos(s[1])
+            d[2] -= ax * sp + ay * cp
+            d[3] += (a_t - (ax * cp - ay * sp)) / s[0]
+            return d
+
+        k1 = rhs(s0)
+        k2 = rhs(s0 + 0.5 * h * k1)
+        k3 = rhs(s0 + 0.5 * h * k2)
+        k4 = rhs(s0 + h * k3)
+        return s0 + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+    def _commit(self, st: _Stance, t: float) -> None:
+        """Advance the foot-frame SLIP to the control instant ``t`` with the foot's
+        acceleration just measured; its takeoff (``r`` back at rest length, moving out) ends
+        the stance at ``t``."""
+        s = self._advance(st, t - st.live_t, st.foot_acceleration, st.tangential)
+        st.live, st.live_t = s, t
+        st.last_t, st.last_state = t, s
+        if s[0] >= st.slip.rest_length and s[2] > 0.0:
+            st.duration = t - st.t0
+            st.end_state = s.copy()
+
+    def _stance_torque(self, st: _Stance, t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """The synchronization torques (eq. 32); on a moving foot (``foot_motion``) with the
+        foot's measured acceleration ``a_f`` in the joint rows of the free chain's dynamics
+        (eq. 8: the contact force acts on the foot's coordinates only)::
+
+            D q'' + N + M J_c^T a_f = Mt u      =>   f -> f - Lam J_c D^-1 M J_c^T a_f
+
+        and, with ``"frame"``, the SLIP's acceleration in the foot's frame (:meth:`_advance`):
+        ``u = A^-1 (v - f)`` with both terms added, ``A`` the decoupling matrix of eq. 31."""
+        s = self.slip_state(t)
+        out = st.sync.control(q, dq, s)
+        gains = self.gains
+        if gains.foot_motion == "pinned" and gains.momentum_gain == 0:
+            return out.torque
+        ch = self.chain
+        mtot = ch.total_mass
+        dv = np.zeros(2)
+        if gains.momentum_gain > 0:
+            big_l = ch.angular_momentum_about_com(q, dq)
+            st.tangential = gains.momentum_gain * (st.momentum_target - big_l) / (mtot * s[0])
+            dv[1] += st.tangential / s[0]
+        a_f = st.foot_acceleration if gains.foot_motion != "pinned" else np.zeros(2)
+        if np.any(a_f):
+            jc = ch.com_jacobian(q)
+            lam, *_ = polar_maps(ch.com(q), jc @ dq)
+            dv -= -(lam @ jc) @ np.linalg.solve(ch.mass_matrix(q), mtot * (jc.T @ a_f))
+            if gains.foot_motion == "frame":
+                sp, cp = math.sin(s[1]), math.cos(s[1])
+                dv -= np.array([a_f[0] * sp + a_f[1] * cp, (a_f[0] * cp - a_f[1] * sp) / s[0]])
+        if not np.any(dv):
+            return out.torque
+        return out.torque + np.linalg.solve(out.decoupling, dv)
 
     def _flight_correction(self, q: np.ndarray, dq: np.ndarray, plan, tau: float) -> np.ndarray:
         """du of the module docstring: the torques that add ``v`` to the prescribed joints'

@@ -848,6 +848,8 @@ def closed_loop_summary(
             "stance_gains": {"kp_1_s2": gains.stance.kp, "kd_1_s": gains.stance.kd},
             "flight_pd": {"kp_1_s2": gains.flight_kp, "kd_1_s": gains.flight_kd},
             "impact_estimate": gains.impact_estimate,
+            "foot_motion": gains.foot_motion,
+            "momentum_gain_1_s": gains.momentum_gain,
             "slip_integration": "solve_ivp DOP853 rtol 1e-10 atol 1e-12, touchdown to takeoff",
             "touchdown": "sensed contact, or the end of the flight plan",
         },
