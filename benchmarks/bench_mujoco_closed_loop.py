@@ -48,12 +48,12 @@ from dataclasses import replace
 from pathlib import Path
 
 
-def _scenarios(extended: bool, hops: int, contact: str):
+def _scenarios(extended: bool, hops: int, contact: str, timestep: float | None = None):
     from slipgait.validation.closed_loop import ClosedLoopSettings
     from slipgait.validation.mjcf import CONTACT_PRESETS, Terrain
 
     base = ClosedLoopSettings(
-        timestep=5e-5 if contact == "stiff" else 5e-4,
+        timestep=timestep or (5e-5 if contact == "stiff" else 5e-4),
         contact=CONTACT_PRESETS[contact],
         contact_name=contact,
     )
@@ -152,6 +152,12 @@ def main() -> None:
         help="HopperGains.momentum_gain, 1/s (the stance's angular momentum regulation; 0: off)",
     )
     ap.add_argument(
+        "--timestep",
+        type=float,
+        help="MuJoCo's step, s (default 5e-4; 5e-5 with --contact stiff); the control runs at "
+        "every step",
+    )
+    ap.add_argument(
         "--foot-motion",
         choices=("pinned", "frame"),
         default="pinned",
@@ -185,7 +191,7 @@ def main() -> None:
         "load_average": os.getloadavg(),
     }
     rows = []
-    for name, kw, settings in _scenarios(args.extended, args.hops, args.contact):
+    for name, kw, settings in _scenarios(args.extended, args.hops, args.contact, args.timestep):
         if only is not None and name not in only:
             continue
         for stab in (True, False):
@@ -211,6 +217,7 @@ def main() -> None:
                 "foot_motion": gains.foot_motion,
                 "contact": s["settings"]["contact"]["preset"],
                 "control_rate_hz": s["control_rate_hz"],
+                "timestep_s": settings.timestep,
                 "hops_requested": s["hops_requested"],
                 "hops_completed": s["hops_completed"],
                 "failure": None if fail is None else f"{fail['kind']} in hop {fail['hop']}",

@@ -327,6 +327,9 @@ def test_cli_feed_forward_still_replays(tmp_path):
         (["--step-height", "0.01"], "--step-height"),
         (["--terrain", "steps", "--step-height", "0.2"], "--step-height"),
         (["--sync-gains", "8"], "--sync-gains"),
+        (["--momentum-gain", "-1"], "--momentum-gain"),
+        (["--controller", "feed-forward", "--momentum-gain", "100"], "--momentum-gain"),
+        (["--controller", "feed-forward", "--foot-motion", "frame"], "--foot-motion"),
         (["--hops", "0"], "--hops"),
     ],
 )
@@ -500,3 +503,23 @@ def test_stance_options_reject_bad_values():
         HopperGains(foot_motion="sliding")
     with pytest.raises(ConfigError, match="momentum_gain"):
         HopperGains(momentum_gain=-1.0)
+
+
+def test_momentum_regulation_in_mujoco_keeps_the_stances_angular_momentum(
+    gait, nominal, three_hops
+):
+    """On MuJoCo's default contact the foot sinks and creeps and the stance's angular momentum
+    about the CoM changes (observed 1.5e-4 to 9.2e-4 kg m^2/s in the first three hops, the
+    nominal being 8.9e-5); regulated at 1000 1/s it stays within 2e-5 (observed <= 5.6e-6),
+    MuJoCo's L from MuJoCo's state at the controller's touchdown and takeoff, with the
+    tracking bars still met."""
+    run = run_closed_loop(gait.problem.chain, nominal, 3, gains=HopperGains(momentum_gain=1000.0))
+    assert run.hops_completed == 3 and run.failure is None
+
+    def change(r):
+        return abs(r["angular_momentum_takeoff"] - r["angular_momentum_touchdown"])
+
+    assert max(change(r) for r in three_hops.records) > 1e-4
+    for r in run.records:
+        assert change(r) < 2e-5
+        assert r["com_vs_slip_rms_m"] <= 1e-3 and r["force_error_rms_rel"] <= 0.05

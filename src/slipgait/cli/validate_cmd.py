@@ -23,6 +23,8 @@ _CLOSED_LOOP_ONLY = (
     "delay",
     "sync_gains",
     "flight_gains",
+    "momentum_gain",
+    "foot_motion",
     "step_height",
     "tile_length",
 )
@@ -141,6 +143,19 @@ def register(sub) -> None:
         metavar="KP,KD",
         help="closed loop: PD on the flight plan's joints, 1/s^2 and 1/s (default 10000,200)",
     )
+    p.add_argument(
+        "--momentum-gain",
+        type=float,
+        metavar="K",
+        help="closed loop: the stance regulates the centroidal angular momentum to its "
+        "touchdown value at this rate, 1/s (default 0: off, the paper's stance)",
+    )
+    p.add_argument(
+        "--foot-motion",
+        choices=("pinned", "frame"),
+        help="closed loop: the stance's foot: pinned (the paper's, default) or frame (the "
+        "foot's measured acceleration in the linearization and the SLIP)",
+    )
     p.add_argument("--kp", type=float, help="feed-forward: joint PD stiffness, N m/rad (10)")
     p.add_argument("--kd", type=float, help="feed-forward: joint PD damping, N m s/rad (0.2)")
     p.add_argument(
@@ -218,6 +233,13 @@ def closed_loop_settings(args):
     if args.flight_gains is not None:
         kp, kd = _pair(args.flight_gains, "--flight-gains")
         gains = replace(gains, flight_kp=kp, flight_kd=kd)
+    if args.momentum_gain is not None:
+        k = args.momentum_gain
+        if not (math.isfinite(k) and k >= 0):
+            raise ConfigError("--momentum-gain", f"expected a finite rate >= 0 1/s, got {k!r}")
+        gains = replace(gains, momentum_gain=k)
+    if args.foot_motion is not None:
+        gains = replace(gains, foot_motion=args.foot_motion)
     settings = ClosedLoopSettings(**over)
     return settings, gains
 
