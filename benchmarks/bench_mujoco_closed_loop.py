@@ -15,7 +15,10 @@ and without the hop-to-hop stabilizer, and prints one JSON object per run and a 
   hold) with a 1-step delay.
 
 ``--momentum-gain K`` and ``--foot-motion frame`` run every scenario with those stance options
-of :class:`slipgait.control.hopper.HopperGains` (default: off, the paper's stance).
+of :class:`slipgait.control.hopper.HopperGains` (default: off, the paper's stance);
+``--settle-landing`` with the planned landing that ends the foot's acceleration
+(``ClosedLoopSettings.settle_landing``); ``--timestep`` sets MuJoCo's step (the control runs
+at every step).
 
 ``--contact`` chooses the contact of every run: MuJoCo's default (the headline), ``firm``
 (1 ms) or ``stiff`` (0.1 ms, with a 5e-5 s step).
@@ -48,7 +51,9 @@ from dataclasses import replace
 from pathlib import Path
 
 
-def _scenarios(extended: bool, hops: int, contact: str, timestep: float | None = None):
+def _scenarios(
+    extended: bool, hops: int, contact: str, timestep: float | None = None, settle: bool = False
+):
     from slipgait.validation.closed_loop import ClosedLoopSettings
     from slipgait.validation.mjcf import CONTACT_PRESETS, Terrain
 
@@ -56,6 +61,7 @@ def _scenarios(extended: bool, hops: int, contact: str, timestep: float | None =
         timestep=timestep or (5e-5 if contact == "stiff" else 5e-4),
         contact=CONTACT_PRESETS[contact],
         contact_name=contact,
+        settle_landing=settle,
     )
     out = [
         ("default", {"hops": hops}, base),
@@ -158,6 +164,11 @@ def main() -> None:
         "every step",
     )
     ap.add_argument(
+        "--settle-landing",
+        action="store_true",
+        help="ClosedLoopSettings.settle_landing (the foot's acceleration zero at the plan's end)",
+    )
+    ap.add_argument(
         "--foot-motion",
         choices=("pinned", "frame"),
         default="pinned",
@@ -191,7 +202,10 @@ def main() -> None:
         "load_average": os.getloadavg(),
     }
     rows = []
-    for name, kw, settings in _scenarios(args.extended, args.hops, args.contact, args.timestep):
+    scenarios = _scenarios(
+        args.extended, args.hops, args.contact, args.timestep, args.settle_landing
+    )
+    for name, kw, settings in scenarios:
         if only is not None and name not in only:
             continue
         for stab in (True, False):
@@ -218,6 +232,7 @@ def main() -> None:
                 "contact": s["settings"]["contact"]["preset"],
                 "control_rate_hz": s["control_rate_hz"],
                 "timestep_s": settings.timestep,
+                "settle_landing": settings.settle_landing,
                 "hops_requested": s["hops_requested"],
                 "hops_completed": s["hops_completed"],
                 "failure": None if fail is None else f"{fail['kind']} in hop {fail['hop']}",

@@ -415,6 +415,45 @@ def test_landing_planner_accounts_for_the_feet_measured_state(loop_and_feedback)
     np.testing.assert_allclose(foot_v, [vx, -speed], rtol=0, atol=1e-5)
 
 
+def test_settled_landing_arrives_without_acceleration(loop_and_feedback):
+    """``settle``: with a quintic profile the planner also reshapes the plan's late offsets so
+    that the foot's acceleration at the plan's end is zero, the landing conditions still met
+    (checked as above, by scipy on the plan's flight dynamics); the gait's own plan ends
+    with the foot accelerating (here 6.9 m/s^2; ~400 m/s^2 horizontally at 1.0 m/s, measured
+    in MuJoCo)."""
+    from scipy.integrate import solve_ivp
+
+    from slipgait.control.flight import FlightDynamics, plan_flight
+    from slipgait.validation.closed_loop import landing_planner
+
+    loop, _ = loop_and_feedback
+    problem, q, dq = _takeoff_of(loop)
+    quintic = replace(problem.profile, kind="quintic")  # zero offsets: the gait's cubic
+    problem = replace(problem, profile=quintic)
+    vx, speed = loop.base["landing_vx"], loop.base["landing_vy"]
+    h0, v0 = -1e-3, np.array([0.01, 0.04])
+    args = (q, dq, h0, v0, loop.target, 0.0, (vx, speed), quintic, None)
+    plain = landing_planner(problem)(*args)
+    target, tf, profile = landing_planner(problem, settle=True)(*args)
+    assert profile.late != quintic.late and profile.early == quintic.early
+
+    def end_of(target, tf, profile):
+        plan = plan_flight(problem.chain, q, dq, target[:3], target[3:], profile, tf, 0.0)
+        dyn = FlightDynamics(problem.chain, plan)
+        y0 = np.array([q[2], dq[2], 0.0, h0, v0[0], v0[1]])
+        sol = solve_ivp(dyn.rhs, (0.0, tf), y0, method="DOP853", rtol=1e-11, atol=1e-13)
+        y = sol.y[:, -1]
+        return y[2:4], y[4:6], dyn.solve(tf, y)[3]
+
+    foot, foot_v, foot_a = end_of(target, tf, profile)
+    assert abs(foot[1]) < 1e-5
+    np.testing.assert_allclose(foot_v, [vx, -speed], rtol=0, atol=1e-5)
+    # the accelerations enter the chord method in km/s^2, accepted within 1e-5 of that
+    np.testing.assert_allclose(foot_a, [0.0, 0.0], rtol=0, atol=1e-2)
+    _, _, plain_a = end_of(*plain, quintic)
+    assert np.max(np.abs(plain_a)) > 1.0
+
+
 def test_stabilized_loop_on_firm_contact(gait, loop_and_feedback):
     """The designed feedback in the loop for a few hops on the firm contact: it runs, it acts,
     and the stance bounds hold (observed 1,000 hops in the benchmark)."""

@@ -25,6 +25,7 @@ _CLOSED_LOOP_ONLY = (
     "flight_gains",
     "momentum_gain",
     "foot_motion",
+    "settle_landing",
     "step_height",
     "tile_length",
 )
@@ -156,6 +157,13 @@ def register(sub) -> None:
         help="closed loop: the stance's foot: pinned (the paper's, default) or frame (the "
         "foot's measured acceleration in the linearization and the SLIP)",
     )
+    p.add_argument(
+        "--settle-landing",
+        action="store_true",
+        default=None,
+        help="closed loop: the planned landing also brings the foot's acceleration to zero at "
+        "the plan's end (quintic profiles: the gaits at a requested speed)",
+    )
     p.add_argument("--kp", type=float, help="feed-forward: joint PD stiffness, N m/rad (10)")
     p.add_argument("--kd", type=float, help="feed-forward: joint PD damping, N m s/rad (0.2)")
     p.add_argument(
@@ -216,6 +224,8 @@ def closed_loop_settings(args):
             over[key] = getattr(args, key)
     if args.delay is not None:
         over["delay_steps"] = args.delay
+    if args.settle_landing:
+        over["settle_landing"] = True
     if args.sensor_noise is not None:
         over["noise_theta"], over["noise_dtheta"] = _pair(args.sensor_noise, "--sensor-noise")
     if args.terrain == "steps":

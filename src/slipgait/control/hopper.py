@@ -62,7 +62,8 @@ copied:
   (vx, speed), profile, flight_time) -> (target, flight time)`` (``h_f`` the foot's height
   above the ground it last touched), the model-based correction that makes the foot meet the
   ground at the plan's end at that velocity
-  (:func:`slipgait.validation.closed_loop.landing_planner`).
+  (:func:`slipgait.validation.closed_loop.landing_planner`); a planner may return the
+  flight profile too, ``(target, flight time, profile)``, when it reshapes the plan.
 * **Flight.**  The plan's computed torques for the measured torso and foot state
   (:meth:`FlightDynamics.solve`, eqs. 8-10) plus a PD on the prescribed joints' tracking error,
   applied through the same flight dynamics at the measured posture (computed torque)::
@@ -512,10 +513,13 @@ class HoppingController:
             # a planned landing: the planner corrects the target rates and the flight time so
             # that the foot meets the ground at the plan's end at the commanded velocity
             height = float(foot[1]) - self.ground  # the foot above the ground it touched
-            target, tf = self.landing(
+            planned = self.landing(
                 q, dq, height, np.asarray(foot_velocity, float), target, hop.flight_time_offset,
                 hop.landing, hop.profile, gait.flight_time,
             )  # fmt: skip
+            target, tf = planned[0], planned[1]
+            if len(planned) > 2:  # the planner reshaped the profile too
+                hop.profile = planned[2]
             hop.target = np.asarray(target, float)
             plan = plan_flight(ch, q, dq, target[:n], target[n:], hop.profile, tf, 0.0)
         elif tf is None:

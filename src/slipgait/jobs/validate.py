@@ -316,7 +316,7 @@ def run_closed_loop_job(
         with hop_stream(tmp / "hops.csv", HOP_COLUMNS) as on_hop:
             run = run_closed_loop(
                 chain, sched, hops, settings, gains, on_hop=on_hop, progress=progress,
-                landing=landing_planner(config.problem),
+                landing=landing_planner(config.problem, settle=settings.settle_landing),
             )  # fmt: skip
         summary = closed_loop_summary(run, records, source, hops)
         summary["gait_solve_and_design_wall_time_s"] = t_gait

@@ -121,6 +121,9 @@ class ClosedLoopSettings:
         Hops whose time series are kept for the figures (the first ones).
     animation_seconds, animation_fps : float
         The stretch of the run (from the start) kept as frames for the animation.
+    settle_landing : bool
+        The planned landing also brings the foot's acceleration to zero at the plan's end
+        (:func:`landing_planner` ``settle``; quintic profiles only).
     """
 
     timestep: float = 5e-4
@@ -142,6 +145,7 @@ class ClosedLoopSettings:
     record_hops: int = 6
     animation_seconds: float = 2.0
     animation_fps: float = 30.0
+    settle_landing: bool = False
 
     def __post_init__(self) -> None:
         dt = self.timestep
@@ -212,6 +216,7 @@ class ClosedLoopSettings:
             "slip_failure_m": self.slip_failure,
             "min_flight_fraction": self.min_flight_fraction,
             "max_phase_factor": self.max_phase_factor,
+            "settle_landing": self.settle_landing,
         }
 
 
@@ -303,7 +308,7 @@ class ClosedLoopRun:
         return self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else math.nan
 
 
-def landing_planner(base: HopProblem) -> Callable:
+def landing_planner(base: HopProblem, settle: bool = False) -> Callable:
     """The planned landing of a controller that runs on a measured state: the controller's
     ``landing`` hook (:class:`~slipgait.control.hopper.HoppingController`).
 
@@ -318,8 +323,15 @@ def landing_planner(base: HopProblem) -> Callable:
     plus ``h0 + v0 T``, and the conditions are ``y_model(T) = -h0 - v0_y T``,
     ``v_model(T) = (vx, -speed) - v0``.  (The engine's own method takes the foot at rest on
     the ground, as it is in our simulation; with ``h0 = v0 = 0`` this is that method.)
+
+    ``settle``: for a quintic profile, also the foot's acceleration at the plan's end zero
+    (two more conditions, ``a_f(T) = 0`` from the plan's flight dynamics, eqs. 8-10; two more
+    unknowns, the shank's and thigh's late offsets of the profile): the foot then arrives at
+    a constant velocity, so that a contact sensed a control step early or late meets the
+    ground at the planned velocity (with the gait's plan the foot decelerates horizontally at
+    ~400 m/s^2 at its end: 0.2 m/s per 0.5 ms step).  The hook then returns the profile too.
     """
-    from slipgait.control.flight import plan_flight
+    from slipgait.control.flight import FlightDynamics, plan_flight
     from slipgait.engines import get_engine
     from slipgait.hybrid.guards import GS_PLAN_END
     from slipgait.models.layout import FLIGHT, state_labels, touchdown_layout
@@ -332,19 +344,26 @@ def landing_planner(base: HopProblem) -> Callable:
         vx, speed = landing
         v0 = np.asarray(foot_velocity, dtype=float)
         want_v = np.array([vx, -speed]) - v0
-        problem = replace(base, profile=profile, flight_time=None)
         y0 = FLIGHT.empty()
         y0[FLIGHT.q_top], y0[FLIGHT.dq_top] = q[-1], dq[-1]
         tq = np.asarray(target[:n], dtype=float)
+        m = n + 2 if settle and profile.resolved == "quintic" else n
+
+        def shape(z):
+            if m == n:
+                return profile
+            return replace(profile, late=tuple(np.asarray(profile.late) + z[n:]))
 
         def trial(z):
             tdq = np.array(target[n:], dtype=float)
-            tdq[: n - 1] += z[1:]
+            tdq[: n - 1] += z[1:n]
             return tdq, offset + z[0]
 
         def miss(z):
             tdq, off = trial(z)
-            pl = plan_flight(chain, q, dq, tq, tdq, profile, flight_time, off)
+            prof = shape(z)
+            problem = replace(base, profile=prof, flight_time=None)
+            pl = plan_flight(chain, q, dq, tq, tdq, prof, flight_time, off)
             if pl is None:
                 raise SimulationFailure(
                     "no_flight", "flight", 0.0, "no ballistic flight", np.r_[q, dq],
@@ -360,13 +379,16 @@ def landing_planner(base: HopProblem) -> Callable:
                 )  # fmt: skip
             y = raw.y[:, -1]
             height = y[FLIGHT.foot][1] + foot_height + v0[1] * pl.duration
-            return np.concatenate(([height], y[FLIGHT.foot_v] - want_v)), pl.duration
+            out = [[height], y[FLIGHT.foot_v] - want_v]
+            if m > n:  # the foot's acceleration at the plan's end, in km/s^2 (of order 1)
+                out.append(1e-3 * FlightDynamics(chain, pl).solve(pl.duration, y)[3])
+            return np.concatenate(out), pl.duration
 
-        z = np.zeros(n)
+        z = np.zeros(m)
         f, tf = miss(z)
-        h = np.array([1e-7] + [1e-6] * (n - 1))
+        h = np.array([1e-7] + [1e-6] * (n - 1) + [1e-5] * (m - n))
         for _ in range(2):  # the chord method; once more with a fresh Jacobian if it stalls
-            jac = np.column_stack([(miss(z + h[k] * np.eye(n)[k])[0] - f) / h[k] for k in range(n)])
+            jac = np.column_stack([(miss(z + h[k] * np.eye(m)[k])[0] - f) / h[k] for k in range(m)])
             for _ in range(8):
                 if np.max(np.abs(f)) < 1e-10:
                     break
@@ -390,6 +412,8 @@ def landing_planner(base: HopProblem) -> Callable:
                 state_labels(touchdown_layout(len(q))),
             )
         tdq, _ = trial(z)
+        if m > n:
+            return np.concatenate((tq, tdq)), tf, shape(z)
         return np.concatenate((tq, tdq)), tf
 
     return plan
