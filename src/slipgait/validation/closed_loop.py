@@ -330,6 +330,9 @@ def landing_planner(base: HopProblem, settle: bool = False) -> Callable:
     a constant velocity, so that a contact sensed a control step early or late meets the
     ground at the planned velocity (with the gait's plan the foot decelerates horizontally at
     ~400 m/s^2 at its end: 0.2 m/s per 0.5 ms step).  The hook then returns the profile too.
+    Where no settled plan is found, or its swing meets the ground between 10 and 90 % of the
+    flight (the late offsets lower the foot at three quarters of it; at takeoff the foot may
+    still be in a soft ground), the plain landing is planned.
     """
     from slipgait.control.flight import FlightDynamics, plan_flight
     from slipgait.engines import get_engine
@@ -347,7 +350,7 @@ def landing_planner(base: HopProblem, settle: bool = False) -> Callable:
         y0 = FLIGHT.empty()
         y0[FLIGHT.q_top], y0[FLIGHT.dq_top] = q[-1], dq[-1]
         tq = np.asarray(target[:n], dtype=float)
-        m = n + 2 if settle and profile.resolved == "quintic" else n
+        m = n
 
         def shape(z):
             if m == n:
@@ -377,6 +380,14 @@ def landing_planner(base: HopProblem, settle: bool = False) -> Callable:
                     "no_landing", "flight", 0.0, "the flight to the plan's end failed", y0,
                     state_labels(FLIGHT),
                 )  # fmt: skip
+            if m > n:  # a reshaped swing must clear the ground (sampled on the solver's steps)
+                early = (raw.t > 0.1 * pl.duration) & (raw.t < 0.9 * pl.duration)
+                low = raw.y[FLIGHT.foot][1][early] + foot_height + v0[1] * raw.t[early]
+                if low.size and float(np.min(low)) < 0.0:
+                    raise SimulationFailure(
+                        "no_landing", "flight", 0.0, "the settled swing meets the ground", y0,
+                        state_labels(FLIGHT),
+                    )  # fmt: skip
             y = raw.y[:, -1]
             height = y[FLIGHT.foot][1] + foot_height + v0[1] * pl.duration
             out = [[height], y[FLIGHT.foot_v] - want_v]
@@ -384,37 +395,48 @@ def landing_planner(base: HopProblem, settle: bool = False) -> Callable:
                 out.append(1e-3 * FlightDynamics(chain, pl).solve(pl.duration, y)[3])
             return np.concatenate(out), pl.duration
 
-        z = np.zeros(m)
-        f, tf = miss(z)
-        h = np.array([1e-7] + [1e-6] * (n - 1) + [1e-5] * (m - n))
-        for _ in range(2):  # the chord method; once more with a fresh Jacobian if it stalls
-            jac = np.column_stack([(miss(z + h[k] * np.eye(m)[k])[0] - f) / h[k] for k in range(m)])
-            for _ in range(8):
+        def chord():
+            z = np.zeros(m)
+            f, tf = miss(z)
+            h = np.array([1e-7] + [1e-6] * (n - 1) + [1e-5] * (m - n))
+            for _ in range(2):  # the chord method; once more with a fresh Jacobian if it stalls
+                jac = np.column_stack(
+                    [(miss(z + h[k] * np.eye(m)[k])[0] - f) / h[k] for k in range(m)]
+                )
+                for _ in range(8):
+                    if np.max(np.abs(f)) < 1e-10:
+                        break
+                    try:
+                        z = z - np.linalg.solve(jac, f)
+                    except np.linalg.LinAlgError:
+                        break
+                    f, tf = miss(z)
                 if np.max(np.abs(f)) < 1e-10:
                     break
-                try:
-                    z = z - np.linalg.solve(jac, f)
-                except np.linalg.LinAlgError:
-                    break
-                f, tf = miss(z)
-            if np.max(np.abs(f)) < 1e-10:
-                break
-        # 10 micrometres and micrometres per second: below what MuJoCo's contact resolves (the
-        # foot sinks 15 micrometres into the firm contact, millimetres into the default one)
-        if not np.max(np.abs(f)) < 1e-5:
-            raise SimulationFailure(
-                "no_landing",
-                "flight",
-                0.0,
-                f"no flight plan lands the foot at ({vx:g}, {-speed:g}) m/s (miss "
-                f"{np.max(np.abs(f)):.2g} m, m/s)",
-                np.r_[q, dq],
-                state_labels(touchdown_layout(len(q))),
-            )
-        tdq, _ = trial(z)
-        if m > n:
-            return np.concatenate((tq, tdq)), tf, shape(z)
-        return np.concatenate((tq, tdq)), tf
+            # 10 micrometres and micrometres per second: below what MuJoCo's contact resolves (the
+            # foot sinks 15 micrometres into the firm contact, millimetres into the default one)
+            if not np.max(np.abs(f)) < 1e-5:
+                raise SimulationFailure(
+                    "no_landing",
+                    "flight",
+                    0.0,
+                    f"no flight plan lands the foot at ({vx:g}, {-speed:g}) m/s (miss "
+                    f"{np.max(np.abs(f)):.2g} m, m/s)",
+                    np.r_[q, dq],
+                    state_labels(touchdown_layout(len(q))),
+                )
+            tdq, _ = trial(z)
+            if m > n:
+                return np.concatenate((tq, tdq)), tf, shape(z)
+            return np.concatenate((tq, tdq)), tf
+
+        if settle and profile.resolved == "quintic":
+            m = n + 2
+            try:
+                return chord()
+            except (SimulationFailure, ConfigError):  # no settled plan: the plain landing
+                m = n
+        return chord()
 
     return plan
 
