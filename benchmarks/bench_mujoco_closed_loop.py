@@ -14,6 +14,12 @@ and without the hop-to-hop stabilizer, and prints one JSON object per run and a 
   limit of 1.2 N m, sensor noise (1e-3 rad, 1e-2 rad/s), a 1 kHz control rate (zero-order
   hold) with a 1-step delay.
 
+``--momentum-gain K`` and ``--foot-motion frame`` run every scenario with those stance options
+of :class:`slipgait.control.hopper.HopperGains` (default: off, the paper's stance);
+``--settle-landing`` with the planned landing that ends the foot's acceleration
+(``ClosedLoopSettings.settle_landing``); ``--timestep`` sets MuJoCo's step (the control runs
+at every step).
+
 ``--contact`` chooses the contact of every run: MuJoCo's default (the headline), ``firm``
 (1 ms) or ``stiff`` (0.1 ms, with a 5e-5 s step).
 
@@ -45,14 +51,17 @@ from dataclasses import replace
 from pathlib import Path
 
 
-def _scenarios(extended: bool, hops: int, contact: str):
+def _scenarios(
+    extended: bool, hops: int, contact: str, timestep: float | None = None, settle: bool = False
+):
     from slipgait.validation.closed_loop import ClosedLoopSettings
     from slipgait.validation.mjcf import CONTACT_PRESETS, Terrain
 
     base = ClosedLoopSettings(
-        timestep=5e-5 if contact == "stiff" else 5e-4,
+        timestep=timestep or (5e-5 if contact == "stiff" else 5e-4),
         contact=CONTACT_PRESETS[contact],
         contact_name=contact,
+        settle_landing=settle,
     )
     out = [
         ("default", {"hops": hops}, base),
@@ -143,6 +152,29 @@ def main() -> None:
     ap.add_argument("--no-open-loop", action="store_true", help="skip the runs without feedback")
     ap.add_argument("--sweep", choices=("contact", "timestep"), help="a sweep instead (above)")
     ap.add_argument(
+        "--momentum-gain",
+        type=float,
+        default=0.0,
+        help="HopperGains.momentum_gain, 1/s (the stance's angular momentum regulation; 0: off)",
+    )
+    ap.add_argument(
+        "--timestep",
+        type=float,
+        help="MuJoCo's step, s (default 5e-4; 5e-5 with --contact stiff); the control runs at "
+        "every step",
+    )
+    ap.add_argument(
+        "--settle-landing",
+        action="store_true",
+        help="ClosedLoopSettings.settle_landing (the foot's acceleration zero at the plan's end)",
+    )
+    ap.add_argument(
+        "--foot-motion",
+        choices=("pinned", "frame"),
+        default="pinned",
+        help="HopperGains.foot_motion (the stance on the foot's measured motion)",
+    )
+    ap.add_argument(
         "--contact",
         choices=("default", "firm", "stiff"),
         default="default",
@@ -150,10 +182,12 @@ def main() -> None:
     )
     args = ap.parse_args()
 
+    from slipgait.control.hopper import HopperGains
     from slipgait.io.config import default_config
     from slipgait.jobs.validate import run_closed_loop_job
 
     config = default_config()
+    gains = HopperGains(momentum_gain=args.momentum_gain, foot_motion=args.foot_motion)
     root = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="bench_mujoco_"))
     root.mkdir(parents=True, exist_ok=True)
     if args.sweep:
@@ -168,7 +202,10 @@ def main() -> None:
         "load_average": os.getloadavg(),
     }
     rows = []
-    for name, kw, settings in _scenarios(args.extended, args.hops, args.contact):
+    scenarios = _scenarios(
+        args.extended, args.hops, args.contact, args.timestep, args.settle_landing
+    )
+    for name, kw, settings in scenarios:
         if only is not None and name not in only:
             continue
         for stab in (True, False):
@@ -180,6 +217,7 @@ def main() -> None:
                 config,
                 root / tag,
                 settings=settings,
+                gains=gains,
                 stabilizer=stab,
                 figures=False,
                 animation=False,
@@ -189,8 +227,12 @@ def main() -> None:
             row = {
                 "run": tag,
                 "stabilizer": s["stabilizer"],
+                "momentum_gain_1_s": gains.momentum_gain,
+                "foot_motion": gains.foot_motion,
                 "contact": s["settings"]["contact"]["preset"],
                 "control_rate_hz": s["control_rate_hz"],
+                "timestep_s": settings.timestep,
+                "settle_landing": settings.settle_landing,
                 "hops_requested": s["hops_requested"],
                 "hops_completed": s["hops_completed"],
                 "failure": None if fail is None else f"{fail['kind']} in hop {fail['hop']}",

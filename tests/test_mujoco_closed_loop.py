@@ -327,6 +327,9 @@ def test_cli_feed_forward_still_replays(tmp_path):
         (["--step-height", "0.01"], "--step-height"),
         (["--terrain", "steps", "--step-height", "0.2"], "--step-height"),
         (["--sync-gains", "8"], "--sync-gains"),
+        (["--momentum-gain", "-1"], "--momentum-gain"),
+        (["--controller", "feed-forward", "--momentum-gain", "100"], "--momentum-gain"),
+        (["--controller", "feed-forward", "--foot-motion", "frame"], "--foot-motion"),
         (["--hops", "0"], "--hops"),
     ],
 )
@@ -412,6 +415,45 @@ def test_landing_planner_accounts_for_the_feet_measured_state(loop_and_feedback)
     np.testing.assert_allclose(foot_v, [vx, -speed], rtol=0, atol=1e-5)
 
 
+def test_settled_landing_arrives_without_acceleration(loop_and_feedback):
+    """``settle``: with a quintic profile the planner also reshapes the plan's late offsets so
+    that the foot's acceleration at the plan's end is zero, the landing conditions still met
+    (checked as above, by scipy on the plan's flight dynamics); the gait's own plan ends
+    with the foot accelerating (here 6.9 m/s^2; ~400 m/s^2 horizontally at 1.0 m/s, measured
+    in MuJoCo)."""
+    from scipy.integrate import solve_ivp
+
+    from slipgait.control.flight import FlightDynamics, plan_flight
+    from slipgait.validation.closed_loop import landing_planner
+
+    loop, _ = loop_and_feedback
+    problem, q, dq = _takeoff_of(loop)
+    quintic = replace(problem.profile, kind="quintic")  # zero offsets: the gait's cubic
+    problem = replace(problem, profile=quintic)
+    vx, speed = loop.base["landing_vx"], loop.base["landing_vy"]
+    h0, v0 = -1e-3, np.array([0.01, 0.04])
+    args = (q, dq, h0, v0, loop.target, 0.0, (vx, speed), quintic, None)
+    plain = landing_planner(problem)(*args)
+    target, tf, profile = landing_planner(problem, settle=True)(*args)
+    assert profile.late != quintic.late and profile.early == quintic.early
+
+    def end_of(target, tf, profile):
+        plan = plan_flight(problem.chain, q, dq, target[:3], target[3:], profile, tf, 0.0)
+        dyn = FlightDynamics(problem.chain, plan)
+        y0 = np.array([q[2], dq[2], 0.0, h0, v0[0], v0[1]])
+        sol = solve_ivp(dyn.rhs, (0.0, tf), y0, method="DOP853", rtol=1e-11, atol=1e-13)
+        y = sol.y[:, -1]
+        return y[2:4], y[4:6], dyn.solve(tf, y)[3]
+
+    foot, foot_v, foot_a = end_of(target, tf, profile)
+    assert abs(foot[1]) < 1e-5
+    np.testing.assert_allclose(foot_v, [vx, -speed], rtol=0, atol=1e-5)
+    # the accelerations enter the chord method in km/s^2, accepted within 1e-5 of that
+    np.testing.assert_allclose(foot_a, [0.0, 0.0], rtol=0, atol=1e-2)
+    _, _, plain_a = end_of(*plain, quintic)
+    assert np.max(np.abs(plain_a)) > 1.0
+
+
 def test_stabilized_loop_on_firm_contact(gait, loop_and_feedback):
     """The designed feedback in the loop for a few hops on the firm contact: it runs, it acts,
     and the stance bounds hold (observed 1,000 hops in the benchmark)."""
@@ -432,3 +474,91 @@ def test_stabilized_loop_on_firm_contact(gait, loop_and_feedback):
         # MuJoCo steps (5e-4 s each): the soft contact pushes from the first penetration, so
         # the 0.5 N that marks touchdown may come a step early (observed up to 0.56 ms)
         assert abs(r["touchdown_time_error_s"]) <= 2 * 5e-4 + 1e-9
+
+
+# =============================================================================================
+# 5. The stance options for a soft contact: angular momentum regulation, the foot's frame
+# =============================================================================================
+
+
+def _ground_moment(chain, q, dq, u):
+    """dL/dt about the CoM in our model (foot pinned at the origin) under the torques u: the
+    moment (f - c) x F of the ground force F = M (c'' + g) applied at the foot."""
+    ddq = chain.stance_acceleration(q, dq, chain.actuation @ u)
+    f = chain.ground_force(q, dq, ddq)
+    c = chain.com(q)
+    return -(c[0] * f[1] - c[1] * f[0])
+
+
+@pytest.mark.parametrize("gain", [0.0, 300.0])
+def test_momentum_regulation_gives_the_ground_force_its_moment(gait, nominal, gain):
+    """A joint-rate change in the null space of the CoM Jacobian leaves the CoM on the SLIP
+    (no tracking error) but changes L; the controller's torques then make our model's ground
+    force turn L back at the rate K_L (L_td - L) (zero without regulation: the central SLIP
+    force of the paper)."""
+    chain = gait.problem.chain
+    x = gait.touchdown.vector
+    q, dq = x[:3], x[3:]
+    ctl = HoppingController(chain, nominal, HopperGains(momentum_gain=gain))
+    ctl.reset(0.0, q, dq)
+    z = np.linalg.svd(chain.com_jacobian(q))[2][-1]  # J_c z = 0
+    dq2 = dq + 0.5 * z / np.linalg.norm(z)
+    np.testing.assert_allclose(chain.com_velocity(q, dq2), chain.com_velocity(q, dq), atol=1e-12)
+    l_td = chain.angular_momentum_about_com(q, dq)
+    l_now = chain.angular_momentum_about_com(q, dq2)
+    assert abs(l_now - l_td) > 1e-5  # the perturbation is an angular momentum error
+    u = ctl.torques(0.0, q, dq2, (0.0, 0.0), (0.0, 0.0), True)
+    moment = _ground_moment(chain, q, dq2, u)
+    # exact in our model up to rounding (the moment is ~1e-2 N m with the gain, 0 without)
+    assert moment == pytest.approx(gain * (l_td - l_now), rel=1e-8, abs=1e-12)
+
+
+def test_foot_frame_slip_on_a_resting_foot_is_the_papers_slip(gait, nominal):
+    """With the foot at rest (our model's stance) the SLIP integrated alongside (RK4 at the
+    control rate, no foot acceleration) is the paper's SLIP integrated once (DOP853): within
+    1e-9 m and rad, 2e-8 m/s and rad/s, over 40 ms of stance at 2 kHz (RK4's error at a step
+    of ~0.02 of the SLIP's period; observed 5e-9 m/s); the torques within 1e-5 N m (Kd = 100
+    1/s on those rate differences)."""
+    chain = gait.problem.chain
+    x = gait.touchdown.vector
+    q, dq = x[:3], x[3:]
+    pinned = HoppingController(chain, nominal)
+    frame = HoppingController(chain, nominal, HopperGains(foot_motion="frame"))
+    for c in (pinned, frame):
+        c.reset(0.0, q, dq)
+    for k in range(1, 81):
+        t = k * 5e-4
+        u_p = pinned.torques(t, q, dq, (0.0, 0.0), (0.0, 0.0), True)
+        u_f = frame.torques(t, q, dq, (0.0, 0.0), (0.0, 0.0), True)
+        s_f, s_p = frame.slip_state(t), pinned.slip_state(t)
+        np.testing.assert_allclose(s_f[:2], s_p[:2], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(s_f[2:], s_p[2:], rtol=0, atol=2e-8)
+        np.testing.assert_allclose(u_f, u_p, rtol=0, atol=1e-5)
+    assert frame.phase == pinned.phase == "stance"
+
+
+def test_stance_options_reject_bad_values():
+    with pytest.raises(ConfigError, match="foot_motion"):
+        HopperGains(foot_motion="sliding")
+    with pytest.raises(ConfigError, match="momentum_gain"):
+        HopperGains(momentum_gain=-1.0)
+
+
+def test_momentum_regulation_in_mujoco_keeps_the_stances_angular_momentum(
+    gait, nominal, three_hops
+):
+    """On MuJoCo's default contact the foot sinks and creeps and the stance's angular momentum
+    about the CoM changes (observed 1.5e-4 to 9.2e-4 kg m^2/s in the first three hops, the
+    nominal being 8.9e-5); regulated at 1000 1/s it stays within 2e-5 (observed <= 5.6e-6),
+    MuJoCo's L from MuJoCo's state at the controller's touchdown and takeoff, with the
+    tracking bars still met."""
+    run = run_closed_loop(gait.problem.chain, nominal, 3, gains=HopperGains(momentum_gain=1000.0))
+    assert run.hops_completed == 3 and run.failure is None
+
+    def change(r):
+        return abs(r["angular_momentum_takeoff"] - r["angular_momentum_touchdown"])
+
+    assert max(change(r) for r in three_hops.records) > 1e-4
+    for r in run.records:
+        assert change(r) < 2e-5
+        assert r["com_vs_slip_rms_m"] <= 1e-3 and r["force_error_rms_rel"] <= 0.05
