@@ -31,12 +31,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import resource
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+from revisions import base_and_new
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -112,15 +113,7 @@ def main() -> int:
     args = ap.parse_args()
     runs: dict[str, list[dict]] = {"base": [], "new": []}
     with tempfile.TemporaryDirectory(prefix="slipgait-paired-") as tmp:
-        tree = Path(tmp) / "base"
-        subprocess.run(
-            ["git", "worktree", "add", "--detach", str(tree), args.base],
-            cwd=ROOT, check=True, capture_output=True,
-        )  # fmt: skip
-        try:
-            env_base = dict(os.environ, PYTHONPATH=str(tree / "src"), MPLBACKEND="Agg")
-            env_new = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-            env_new["MPLBACKEND"] = "Agg"
+        with base_and_new(args.base, Path(tmp)) as (env_base, env_new):
             # one run each first: compiles the base's kernels into its fresh tree, warms caches
             for env in (env_base, env_new):
                 subprocess.run(
@@ -130,10 +123,6 @@ def main() -> int:
                 for side, env in (("base", env_base), ("new", env_new)):
                     runs[side].append(_round(env))
                     print(f"round {k + 1} {side}: {runs[side][-1]}", file=sys.stderr, flush=True)
-        finally:
-            subprocess.run(
-                ["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT, capture_output=True
-            )
     figures = {}
     for name in ("hop_cpu_s", "gait_cpu_s", "batch_cpu_s_per_hop", "cold_start_cpu_s"):
         b = min(r[name] for r in runs["base"])

@@ -17,12 +17,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import statistics
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+from revisions import base_and_new
 
 ROOT = Path(__file__).resolve().parents[1]
 FIGURES = {
@@ -50,24 +51,12 @@ def main() -> int:
     args = ap.parse_args()
     runs: dict[str, list[dict]] = {"base": [], "new": []}
     with tempfile.TemporaryDirectory(prefix="slipgait-bench-") as tmp:
-        tree = Path(tmp) / "base"
-        subprocess.run(
-            ["git", "worktree", "add", "--detach", str(tree), args.base],
-            cwd=ROOT, check=True, capture_output=True,
-        )  # fmt: skip
-        try:
-            env_base = dict(os.environ, PYTHONPATH=str(tree / "src"), MPLBACKEND="Agg")
-            env_new = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+        with base_and_new(args.base, Path(tmp)) as (env_base, env_new):
             _bench(env_base)  # compile both sides' kernels into their caches first
             _bench(env_new)
             for _ in range(args.rounds):
                 runs["base"].append(_bench(env_base))
                 runs["new"].append(_bench(env_new))
-        finally:
-            subprocess.run(
-                ["git", "worktree", "remove", "--force", str(tree)],
-                cwd=ROOT, capture_output=True,
-            )  # fmt: skip
     table = {}
     for key, kind in FIGURES.items():
         b = statistics.median(r[key] for r in runs["base"])

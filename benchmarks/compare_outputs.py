@@ -21,11 +21,12 @@ import argparse
 import csv
 import json
 import math
-import os
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+from revisions import base_and_new
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -138,15 +139,7 @@ def main() -> int:
     results = {}
     with tempfile.TemporaryDirectory(prefix="slipgait-compare-") as tmp:
         tmp = Path(tmp)
-        base_tree = tmp / "base"
-        subprocess.run(
-            ["git", "worktree", "add", "--detach", str(base_tree), args.base],
-            cwd=ROOT, check=True, capture_output=True,
-        )  # fmt: skip
-        try:
-            env_base = dict(os.environ, PYTHONPATH=str(base_tree / "src"), MPLBACKEND="Agg")
-            env_new = dict(os.environ, MPLBACKEND="Agg")
-            env_new.pop("PYTHONPATH", None)
+        with base_and_new(args.base, tmp) as (env_base, env_new):
             for name, cmd in COMMANDS.items():
                 if args.only and name not in args.only:
                     continue
@@ -179,11 +172,6 @@ def main() -> int:
                         }
                 results[name] = entry
                 print(name, json.dumps(entry, indent=1), flush=True)
-        finally:
-            subprocess.run(
-                ["git", "worktree", "remove", "--force", str(base_tree)],
-                cwd=ROOT, capture_output=True,
-            )  # fmt: skip
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2) + "\n")
     bad = [
