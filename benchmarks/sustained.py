@@ -17,7 +17,8 @@ LQR feedback of ``slipgait hop --stabilize`` (``[control]`` defaults):
   force against the SLIP's leg force, angular momentum about the CoM): their largest;
 * +-10 % of each touchdown rate, and +-5 / +-10 mm ground steps at hop 3, blind and known to
   the planned landing: hops completed of 30, the failure, the final deviation (recovered: 30
-  hops and a final deviation below 1e-3);
+  hops and a final deviation below 1e-3); for a step also how its touchdown came (ms before
+  or after the plan's end, the foot's velocity, the impact) and the deviation it caused;
 * the default gait's speed with more swing clearance (``find_gait(request=GaitRequest(speed,
   clearance=0.012))``): the steps again;
 * the largest perturbation of each entry recovered, both signs, closed loop and open loop;
@@ -65,9 +66,10 @@ CHECKS = (
 """The physics checks of every hop (``simulation.hop.hop_record``), their largest over a run."""
 
 
-def run_loop(loop, fb, x0, hops, dist=None, checks=None):
+def run_loop(loop, fb, x0, hops, dist=None, checks=None, watch=None):
     """Deviation per hop, the failure, the wall time; ``checks``: a dict that receives the
-    largest of each of :data:`CHECKS` over the run's hops."""
+    largest of each of :data:`CHECKS` over the run's hops; ``watch``: a dict hop -> dict that
+    receives that hop's touchdown (:func:`touchdown_of`)."""
     devs = []
 
     def on_hop(k, h, r):
@@ -75,6 +77,8 @@ def run_loop(loop, fb, x0, hops, dist=None, checks=None):
         if checks is not None:
             for c in CHECKS:
                 checks[c] = max(checks.get(c, 0.0), float(r[c]))
+        if watch is not None and k in watch:
+            watch[k].update(touchdown_of(h, fb.nominal))
 
     problem = replace(loop.gait.problem, flight_time=None, touchdown=TouchdownState.from_vector(x0))
     t = time.perf_counter()
@@ -84,15 +88,35 @@ def run_loop(loop, fb, x0, hops, dist=None, checks=None):
     return devs, failure, time.perf_counter() - t
 
 
+def touchdown_of(hop, nominal) -> dict:
+    """How a hop's foot met the ground: the touchdown's time minus the plan's end (ms; < 0: the
+    foot met the ground before its plan ended), the foot's velocity then (m/s), the impact's
+    impulse (N s), the touchdown posture's difference from the loop's ``nominal`` (rad) and the
+    deviation of the touchdown state after the impact (2-norm, rad and rad/s)."""
+    td = hop.next_touchdown
+    x = np.concatenate((td["theta"], td["dtheta_after_impact"]))
+    return {
+        "touchdown_minus_plan_ms": 1e3 * hop.residual["touchdown_time_minus_plan_s"],
+        "foot_velocity_m_s": [float(v) for v in td["foot_velocity"]],
+        "impact_impulse_Ns": float(np.linalg.norm(td.get("impact_impulse", (0.0, 0.0)))),
+        "posture_error_rad": (x[:3] - nominal[:3]).tolist(),
+        "deviation": float(np.linalg.norm(x - nominal)),
+    }
+
+
 def ground_steps(loop, fb) -> dict:
     """Steps of +-5 and +-10 mm at hop 3, met blind (the landing planned for the takeoff
-    ground) and known to the planned landing (``Disturbances.known_steps``)."""
+    ground) and known to the planned landing (``Disturbances.known_steps``): :func:`outcome`,
+    with the step's touchdown (:func:`touchdown_of` of hop 3; None where the foot tripped)."""
     steps = {}
     for known in (False, True):
         for h in (0.005, -0.005, 0.01, -0.01):
             dist = Disturbances(steps={3: h}, known_steps=known)
-            devs, failure, _ = run_loop(loop, fb, loop.nominal, 30, dist)
-            steps[f"{h * 1000:+.0f} mm{' known' if known else ''}"] = outcome(devs, failure)
+            watch = {3: {}}
+            devs, failure, _ = run_loop(loop, fb, loop.nominal, 30, dist, watch=watch)
+            out = outcome(devs, failure)
+            out["step_touchdown"] = watch[3] or None
+            steps[f"{h * 1000:+.0f} mm{' known' if known else ''}"] = out
     return steps
 
 

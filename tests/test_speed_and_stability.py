@@ -510,3 +510,49 @@ def test_planned_ground_height_zero_is_the_takeoff_ground(default_loop):
     b = get_engine("fast").hop(replace(p, planned_ground_height=0.0))
     assert a.next_touchdown["dtheta"] == b.next_touchdown["dtheta"]
     assert a.problem.flight_time_offset == b.problem.flight_time_offset
+
+
+# ------------------------------------------------------------------------- blind ground steps
+def _blind_step(loop, fb, height, hops=30):
+    """30 hops with a step of ``height`` at hop 3 that the planned landing does not know: the
+    records, the failure, and the stepped hop (hop 3)."""
+    problem = replace(
+        loop.gait.problem, flight_time=None, touchdown=TouchdownState.from_vector(loop.nominal)
+    )
+    records = []
+    hops_kept, failure = simulate_hops_until_failure(
+        problem, hops, feedback=fb, disturbances=Disturbances(steps={3: height}),
+        on_hop=lambda k, h, r: records.append(r), keep=lambda k: k == 3,
+    )  # fmt: skip
+    return records, failure, hops_kept[0]
+
+
+def test_a_blind_step_down_is_recovered_at_one_metre_per_second(fast_loop):
+    """A -5 mm step met blind at 1.0 m/s (issue 12's bar; README "Sustained hopping"): the
+    plan ends 5 mm above the ground, the leg holds its posture (``[control] hold_time``) and
+    the foot lands later, faster; the loop returns to the gait within 30 hops."""
+    loop, fb = fast_loop
+    records, failure, step_hop = _blind_step(loop, fb, -0.005)
+    assert failure is None and len(records) == 30
+    # the foot meets the lower ground after its plan's end (measured +16.2 ms), falling faster
+    # than the planned 0.1 m/s (measured 0.50 m/s)
+    assert step_hop.residual["touchdown_time_minus_plan_s"] > 5e-3
+    assert -step_hop.next_touchdown["foot_velocity"][1] > 2 * loop.base["landing_vy"]
+    assert records[4]["deviation"] > 1.0  # a real disturbance (measured 2.7 rad/s)
+    # recovered: the issue's 1e-3 (as benchmarks/sustained.py judges it)
+    assert records[-1]["deviation"] < 1e-3
+
+
+def test_a_blind_step_up_meets_the_slow_end_of_the_default_swing(default_loop):
+    """Why a blind +5 mm step makes the default gait fall (README "Sustained hopping", "does
+    not show"): its foot descends at 0.1-0.2 m/s over the swing's last 40 ms, so it meets a
+    step 5 mm higher about 31 ms before its plan ends, while the thigh still swings at ~9
+    rad/s: the touchdown posture is 0.1-0.3 rad off the gait's, far outside the basin
+    measured along each angle (0.13-0.2 rad), and the stance on the step diverges (its zero
+    dynamics, measured 2026-12-15)."""
+    _, loop, fb = default_loop
+    _, _, step_hop = _blind_step(loop, fb, 0.005, hops=4)
+    early = -step_hop.residual["touchdown_time_minus_plan_s"]
+    assert 0.02 < early < 0.045  # measured 31.3 ms; a 5 mm step at 0.1 m/s would be 50 ms
+    posture = np.array(step_hop.next_touchdown["theta"]) - loop.nominal[:3]
+    assert np.max(np.abs(posture)) > 0.2  # measured (-0.089, +0.316, -0.245) rad
