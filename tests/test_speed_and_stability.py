@@ -538,7 +538,7 @@ def test_a_blind_step_down_is_recovered_at_one_metre_per_second(fast_loop):
     # than the planned 0.1 m/s (measured 0.50 m/s)
     assert step_hop.residual["touchdown_time_minus_plan_s"] > 5e-3
     assert -step_hop.next_touchdown["foot_velocity"][1] > 2 * loop.base["landing_vy"]
-    assert records[4]["deviation"] > 1.0  # a real disturbance (measured 2.7 rad/s)
+    assert records[4]["deviation"] > 1.0  # a real disturbance (measured 2.6, rad and rad/s)
     # recovered: the 1e-3 (as benchmarks/sustained.py judges it)
     assert records[-1]["deviation"] < 1e-3
 
