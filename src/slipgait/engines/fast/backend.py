@@ -660,15 +660,16 @@ class CompiledEngine(Engine):
     def plan_end_residual(self, base: HopProblem, td: TouchdownState, flight_time: float):
         """Engine.plan_end_residual in one compiled call (module docstring)."""
         self.check(base)
-        x = np.array(tuple(td.theta) + tuple(td.dtheta), dtype=float)
+        vals = tuple(float(v) for v in td.theta) + tuple(float(v) for v in td.dtheta)
         tf = float(flight_time) if flight_time is not None else math.nan
         opt = base.options
-        if (
-            x.shape != (6,)
-            or not (np.all(np.isfinite(x)) and math.isfinite(tf) and tf > 0)
-            or np.max(np.abs(x[3:])) > opt.max_joint_rate  # the start-of-stance check
+        if (  # checked on the Python floats: a gait solve asks this ~70 times
+            len(vals) != 6
+            or not (all(map(math.isfinite, vals)) and math.isfinite(tf) and tf > 0)
+            or max(map(abs, vals[3:])) > opt.max_joint_rate  # the start-of-stance check
         ):
             return super().plan_end_residual(base, td, flight_time)  # raises its failure
+        x = np.array(vals)
         p = pack_parameters(base)
         code, res = _plan_end_kernel(
             p, x, tf, opt.rtol, opt.atol, opt.max_step, opt.max_stance_time
