@@ -313,6 +313,11 @@ def _sampled_metrics(info: Mapping, n: int, margin: float) -> np.ndarray:
 
 
 # ================================================================================ engine
+def _joined(parts: list, axis: int = 0) -> np.ndarray:
+    """``np.concatenate(parts, axis)``, the one part itself when there is one (no copy)."""
+    return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=axis)
+
+
 def _check_step(problem: HopProblem, segments, t: float, y: np.ndarray) -> None:
     """A flight onto higher ground whose foot never rose above it trips on the step (a
     SimulationFailure ``foot_trips``), rather than land inside it."""
@@ -650,21 +655,17 @@ class Engine(ABC):
             t_start = t_min + _RESTART_DELAY
             y_start = raw.sol(t_start)
         n_g = len(gs.guards)
-        if len(segments) == 1:  # the usual flight: nothing to join (the same numbers, unjoined)
-            (seg,) = segments
-            sol, t_all, y_all = seg.sol, seg.t, seg.y
-            t_events = list(seg.t_events)
-            y_events = [seg.y_events[i].reshape(-1, y0.size) for i in range(n_g)]
+        if len(segments) == 1:  # the usual flight: its own interpolant, nothing to join
+            sol = segments[0].sol
         else:
             ts = np.concatenate([seg.sol.ts[:-1] for seg in segments] + [segments[-1].sol.ts[-1:]])
             sol = self.join_dense(ts, segments)
-            t_all = np.concatenate([seg.t for seg in segments])
-            y_all = np.concatenate([seg.y for seg in segments], axis=1)
-            t_events = [np.concatenate([seg.t_events[i] for seg in segments]) for i in range(n_g)]
-            y_events = [
-                np.concatenate([seg.y_events[i].reshape(-1, y0.size) for seg in segments])
-                for i in range(n_g)
-            ]
+        t_all = _joined([seg.t for seg in segments])
+        y_all = _joined([seg.y for seg in segments], axis=1)
+        t_events = [_joined([seg.t_events[i] for seg in segments]) for i in range(n_g)]
+        y_events = [
+            _joined([seg.y_events[i].reshape(-1, y0.size) for seg in segments]) for i in range(n_g)
+        ]
         out = self.join(segments, t=t_all, y=y_all, sol=sol, t_events=t_events, y_events=y_events)
         if t_td is None:  # the last segment ended on a failure guard or at max_flight_time
             _check_step(problem, segments, t0 + float(t_all[-1]), y_all[:, -1])

@@ -430,13 +430,20 @@ def touchdown_polar(p, q0, q1, q2, dq0, dq1, dq2):
 
 
 @_jit
+def _cubic(p, a, tau):
+    """(q, q', q'') of one prescribed joint on the paper's cubic whose coefficients start at
+    p[a], in the arithmetic of CubicProfile.evaluate."""
+    q = p[a] + tau * (p[a + 1] + tau * (p[a + 2] + tau * p[a + 3]))
+    dq = p[a + 1] + tau * (2.0 * p[a + 2] + 3.0 * tau * p[a + 3])
+    ddq = 2.0 * p[a + 2] + 6.0 * tau * p[a + 3]
+    return q, dq, ddq
+
+
+@_jit
 def _polynomial(p, a, degree, tau):
     """(q, q', q'') of one prescribed joint whose power-basis coefficients start at p[a]."""
-    if degree <= 3:  # the paper's cubic, in the arithmetic of CubicProfile.evaluate
-        q = p[a] + tau * (p[a + 1] + tau * (p[a + 2] + tau * p[a + 3]))
-        dq = p[a + 1] + tau * (2.0 * p[a + 2] + 3.0 * tau * p[a + 3])
-        ddq = 2.0 * p[a + 2] + 6.0 * tau * p[a + 3]
-        return q, dq, ddq
+    if degree <= 3:
+        return _cubic(p, a, tau)
     q = 0.0
     dq = 0.0
     ddq = 0.0
@@ -472,14 +479,8 @@ def plan_profile(p, tau):
 def plan_profile_cubic(p, tau):
     """:func:`plan_profile` for the paper's cubic without a hold, in the arithmetic of its
     cubic branch (the flight phase ``FLIGHT_CUBIC``; see :func:`flight_kind`)."""
-    a = P_PLAN
-    q0 = p[a] + tau * (p[a + 1] + tau * (p[a + 2] + tau * p[a + 3]))
-    dq0 = p[a + 1] + tau * (2.0 * p[a + 2] + 3.0 * tau * p[a + 3])
-    ddq0 = 2.0 * p[a + 2] + 6.0 * tau * p[a + 3]
-    b = P_PLAN + PLAN_COEFFS
-    q1 = p[b] + tau * (p[b + 1] + tau * (p[b + 2] + tau * p[b + 3]))
-    dq1 = p[b + 1] + tau * (2.0 * p[b + 2] + 3.0 * tau * p[b + 3])
-    ddq1 = 2.0 * p[b + 2] + 6.0 * tau * p[b + 3]
+    q0, dq0, ddq0 = _cubic(p, P_PLAN, tau)
+    q1, dq1, ddq1 = _cubic(p, P_PLAN + PLAN_COEFFS, tau)
     return q0, q1, dq0, dq1, ddq0, ddq1
 
 
