@@ -135,6 +135,13 @@ def _check_gain(name: str, value: float) -> None:
         raise ConfigError(name, f"must be a finite number >= 0, got {value!r}")
 
 
+def _along_leg(ax: float, ay: float, phi: float) -> tuple[float, float]:
+    """The components ``(a . e_r, a . e_phi)`` of ``a = (ax, ay)`` along the SLIP's leg at
+    angle ``phi``: ``e_r = (sin phi, cos phi)``, ``e_phi = (cos phi, -sin phi)``."""
+    sp, cp = math.sin(phi), math.cos(phi)
+    return ax * sp + ay * cp, ax * cp - ay * sp
+
+
 @dataclass(frozen=True)
 class HopperGains:
     """Gains of the closed-loop hopper.
@@ -370,6 +377,7 @@ class HoppingController:
         self._flight: _Flight | None = None
         self._left_ground = False
         self._ground_seen = False
+        self._foot_prev: tuple[float, np.ndarray] | None = None  # (t, foot velocity) measured
         self.ground = 0.0
         """m, the height of the foot where it last touched the ground (the flight's reference:
         the ballistic time brings the CoM back to its height above that ground)."""
@@ -659,7 +667,7 @@ class HoppingController:
         two control instants (the mean acceleration over that interval), kept in the stance
         in progress."""
         v = np.array(foot_velocity, dtype=float)
-        prev = getattr(self, "_foot_prev", None)
+        prev = self._foot_prev
         self._foot_prev = (t, v)
         st = self._stance
         if prev is None or st is None or not t > prev[0]:
@@ -684,9 +692,9 @@ class HoppingController:
 
         def rhs(s):
             d = st.slip.rhs(0.0, s)
-            sp, cp = math.sin(s[1]), math.cos(s[1])
-            d[2] -= ax * sp + ay * cp
-            d[3] += (a_t - (ax * cp - ay * sp)) / s[0]
+            a_r, a_phi = _along_leg(ax, ay, s[1])
+            d[2] -= a_r
+            d[3] += (a_t - a_phi) / s[0]
             return d
 
         k1 = rhs(s0)
@@ -731,10 +739,10 @@ class HoppingController:
         if np.any(a_f):
             jc = ch.com_jacobian(q)
             lam, *_ = polar_maps(ch.com(q), jc @ dq)
-            dv -= -(lam @ jc) @ np.linalg.solve(ch.mass_matrix(q), mtot * (jc.T @ a_f))
+            dv += (lam @ jc) @ np.linalg.solve(ch.mass_matrix(q), mtot * (jc.T @ a_f))
             if gains.foot_motion == "frame":
-                sp, cp = math.sin(s[1]), math.cos(s[1])
-                dv -= np.array([a_f[0] * sp + a_f[1] * cp, (a_f[0] * cp - a_f[1] * sp) / s[0]])
+                a_r, a_phi = _along_leg(float(a_f[0]), float(a_f[1]), s[1])
+                dv -= np.array([a_r, a_phi / s[0]])
         if not np.any(dv):
             return out.torque
         return out.torque + np.linalg.solve(out.decoupling, dv)
