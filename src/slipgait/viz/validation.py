@@ -160,19 +160,26 @@ def _gait_figure(gait, names: Sequence[str], path: Path) -> Path:
     return _save(fig, path)
 
 
+def _force_panels(axes, t, reference, reference_label: str, grf, grf_label: str) -> None:
+    """Vertical (``axes[0]``) and horizontal (``axes[1]``) ground force on the foot, N: ours
+    (``reference``) against MuJoCo's contact (``grf``), both (m, 2) as (x, y)."""
+    for ax, j, label in ((axes[0], 1, "vertical"), (axes[1], 0, "horizontal")):
+        ax.plot(t, reference[:, j], color=_OURS, lw=2.4, alpha=0.6, label=reference_label)
+        ax.plot(t, grf[:, j], color=_MJ, lw=0.9, ls="--", label=grf_label)
+        ax.set_ylabel(f"{label} force (N)")
+        ax.set_xlabel("time (s)")
+        ax.grid(True, lw=0.4, alpha=0.6)
+        ax.legend(fontsize=8, ncol=3, loc="upper right")
+
+
 def _forces_figure(gait, path: Path) -> Path:
     s = gait.series
     t = s["t"]
     fig, axes = _new_figure((11.0, 8.0), 3, 1, hgap=0.7)
     axes = axes[:, 0]
-    for ax, j, label in ((axes[0], 1, "vertical"), (axes[1], 0, "horizontal")):
-        _shade_contact(ax, t, s["contact"])
-        ax.plot(t, s["grf_ref"][:, j], color=_OURS, lw=2.4, alpha=0.6, label="ours (planned)")
-        ax.plot(t, s["grf"][:, j], color=_MJ, lw=0.9, ls="--", label="MuJoCo contact")
-        ax.set_ylabel(f"{label} force (N)")
-        ax.set_xlabel("time (s)")
-        ax.grid(True, lw=0.4, alpha=0.6)
-        ax.legend(fontsize=8, ncol=3, loc="upper right")
+    _shade_contact(axes[0], t, s["contact"])
+    _shade_contact(axes[1], t, s["contact"])
+    _force_panels(axes[:2], t, s["grf_ref"], "ours (planned)", s["grf"], "MuJoCo contact")
     axes[0].set_title(
         f"(a, b) ground force on the foot; RMS error {gait.force_error_rms:.3g} N", fontsize=10
     )
@@ -282,14 +289,9 @@ def _closed_forces_figure(run, path: Path) -> Path:
     t = s["t"]
     fig, axes = _new_figure((12.0, 6.5), 2, 1, hgap=0.7)
     axes = axes[:, 0]
-    for ax, j, label in ((axes[0], 1, "vertical"), (axes[1], 0, "horizontal")):
-        _phase_shade(ax, t, s["stance"])
-        ax.plot(t, s["slip_force"][:, j], color=_OURS, lw=2.4, alpha=0.6, label="SLIP spring force")
-        ax.plot(t, s["grf"][:, j], color=_MJ, lw=0.9, ls="--", label="MuJoCo contact force")
-        ax.set_ylabel(f"{label} force (N)")
-        ax.set_xlabel("time (s)")
-        ax.grid(True, lw=0.4, alpha=0.6)
-        ax.legend(fontsize=8, ncol=3, loc="upper right")
+    _phase_shade(axes[0], t, s["stance"])
+    _phase_shade(axes[1], t, s["stance"])
+    _force_panels(axes, t, s["slip_force"], "SLIP spring force", s["grf"], "MuJoCo contact force")
     rel = [r["force_error_rms_rel"] for r in run.records]
     worst = f"{100 * np.nanmax(rel):.3g} %" if rel else "n/a"
     fig.suptitle(
