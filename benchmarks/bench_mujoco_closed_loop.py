@@ -16,6 +16,8 @@ and without the hop-to-hop stabilizer, and prints one JSON object per run and a 
 
 ``--momentum-gain K`` and ``--foot-motion frame`` run every scenario with those stance options
 of :class:`slipgait.control.hopper.HopperGains` (default: off, the paper's stance);
+``--landing-clearance M`` with the planned landing ending M above the ground and a straight
+approach at the landing velocity from there (``HopperGains.landing_clearance``);
 ``--settle-landing`` with the planned landing that ends the foot's acceleration
 (``ClosedLoopSettings.settle_landing``); ``--timestep`` sets MuJoCo's step (the control runs
 at every step).
@@ -175,6 +177,13 @@ def main() -> None:
         help="HopperGains.foot_motion (the stance on the foot's measured motion)",
     )
     ap.add_argument(
+        "--landing-clearance",
+        type=float,
+        default=0.0,
+        help="HopperGains.landing_clearance, m (the planned landing ends this high and the foot "
+        "approaches the ground straight at the landing velocity; 0: off)",
+    )
+    ap.add_argument(
         "--contact",
         choices=("default", "firm", "stiff"),
         default="default",
@@ -187,7 +196,11 @@ def main() -> None:
     from slipgait.jobs.validate import run_closed_loop_job
 
     config = default_config()
-    gains = HopperGains(momentum_gain=args.momentum_gain, foot_motion=args.foot_motion)
+    gains = HopperGains(
+        momentum_gain=args.momentum_gain,
+        foot_motion=args.foot_motion,
+        landing_clearance=args.landing_clearance,
+    )
     root = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="bench_mujoco_"))
     root.mkdir(parents=True, exist_ok=True)
     if args.sweep:
@@ -229,6 +242,7 @@ def main() -> None:
                 "stabilizer": s["stabilizer"],
                 "momentum_gain_1_s": gains.momentum_gain,
                 "foot_motion": gains.foot_motion,
+                "landing_clearance_m": gains.landing_clearance,
                 "contact": s["settings"]["contact"]["preset"],
                 "control_rate_hz": s["control_rate_hz"],
                 "timestep_s": settings.timestep,

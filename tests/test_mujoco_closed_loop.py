@@ -330,6 +330,9 @@ def test_cli_feed_forward_still_replays(tmp_path):
         (["--momentum-gain", "-1"], "--momentum-gain"),
         (["--controller", "feed-forward", "--momentum-gain", "100"], "--momentum-gain"),
         (["--controller", "feed-forward", "--foot-motion", "frame"], "--foot-motion"),
+        (["--landing-clearance=-1e-4"], "--landing-clearance"),
+        (["--landing-clearance", "0.05"], "--landing-clearance"),
+        (["--controller", "feed-forward", "--landing-clearance", "1e-4"], "--landing-clearance"),
         (["--hops", "0"], "--hops"),
     ],
 )
@@ -542,6 +545,10 @@ def test_stance_options_reject_bad_values():
         HopperGains(foot_motion="sliding")
     with pytest.raises(ConfigError, match="momentum_gain"):
         HopperGains(momentum_gain=-1.0)
+    with pytest.raises(ConfigError, match="landing_clearance"):
+        HopperGains(landing_clearance=-1e-4)
+    with pytest.raises(ConfigError, match="landing_clearance"):
+        HopperGains(landing_clearance=0.02)
 
 
 def test_momentum_regulation_in_mujoco_keeps_the_stances_angular_momentum(
@@ -562,3 +569,75 @@ def test_momentum_regulation_in_mujoco_keeps_the_stances_angular_momentum(
     for r in run.records:
         assert change(r) < 2e-5
         assert r["com_vs_slip_rms_m"] <= 1e-3 and r["force_error_rms_rel"] <= 0.05
+
+
+# =============================================================================================
+# 6. The straight approach (HopperGains.landing_clearance)
+# =============================================================================================
+
+
+def test_approach_torques_give_the_foot_the_commanded_acceleration(gait, loop_and_feedback):
+    """Past the plan's end of a planned landing with a clearance, the torques make the free
+    chain's foot accelerate at K_v (v_land - v_f): checked on our model's forward flight
+    dynamics (eq. 8, M z'' + h = B u solved for z'' under the controller's torques), to
+    rounding (1e-9 m/s^2 on accelerations of ~10 m/s^2)."""
+    from slipgait.jobs.validate import _nominal
+    from slipgait.models.chain import flight_bias, flight_mass_matrix
+    from slipgait.validation.closed_loop import landing_planner
+
+    loop, fb = loop_and_feedback
+    chain = gait.problem.chain
+    nominal = _nominal(gait, fb, math.nan)
+    gains = HopperGains(landing_clearance=1e-4, approach_gain=150.0)
+    ctl = HoppingController(chain, nominal, gains, landing=landing_planner(gait.problem))
+    x = fb.nominal
+    ctl.reset(0.0, x[:3], x[3:])
+    _, q_to, dq_to = _takeoff_of(loop)  # our model's takeoff from the loop's touchdown
+    ctl.torques(ctl._stance.duration + 1e-6, q_to, dq_to, (0.0, 0.0), (0.0, 0.0), True)
+    assert ctl.phase == "flight" and ctl.current.landing is not None
+    end = ctl._flight.t0 + ctl._flight.plan.duration
+    q, dq, _ = ctl._flight.plan.evaluate(ctl._flight.plan.duration)
+    q = np.append(q, x[2])
+    dq = np.append(dq, -1.0)
+    v_f = np.array([0.3, -0.02])
+    # past the plan's end, foot in the air, no contact: no touchdown, the approach's torques
+    u = ctl.torques(end + 1e-3, q, dq, (0.05, 1e-4), v_f, False)
+    assert ctl.phase == "flight"
+    mm = flight_mass_matrix(chain.cmat, chain.w, chain.total_mass, q)
+    h = flight_bias(chain.cmat, chain.w, chain.total_mass, chain.gravity, q, dq)
+    b = np.zeros((5, 2))
+    b[:3] = chain.actuation
+    zdd = np.linalg.solve(mm, b @ u - h)
+    vx, speed = ctl.current.landing
+    want = 150.0 * (np.array([vx, -max(speed, 0.02)]) - v_f)
+    np.testing.assert_allclose(zdd[3:], want, rtol=0, atol=1e-9)
+    # and the sensed contact is the touchdown
+    ctl.torques(end + 1.5e-3, q, dq, (0.05, 0.0), v_f, True)
+    assert ctl.phase == "stance" and ctl.events[-1]["cause"] == "contact"
+
+
+def test_approach_lands_at_the_commanded_velocity_in_mujoco(gait, loop_and_feedback):
+    """On MuJoCo's default contact with the momentum regulation, the stabilized default gait
+    with a 0.1 mm clearance: every touchdown is a sensed contact after the plan's end (the
+    foot approaches from 0.1 mm at the ~0.1 m/s landing speed: about 1 ms later; observed
+    0.5-1.5 ms), and the foot's measured velocity at it is the commanded landing velocity
+    to 0.05 m/s (the approach's velocity loop at 200 1/s over ~1 ms, the contact's first
+    push; observed <= 0.03 m/s)."""
+    from slipgait.jobs.validate import _nominal
+    from slipgait.validation.closed_loop import landing_planner
+
+    _, fb = loop_and_feedback
+    nominal = _nominal(gait, fb, math.nan)
+    gains = HopperGains(momentum_gain=1000.0, landing_clearance=1e-4)
+    run = run_closed_loop(
+        gait.problem.chain, nominal, 5, gains=gains, landing=landing_planner(gait.problem)
+    )
+    assert run.hops_completed == 5 and run.failure is None
+    tds = [e for e in run.events if e["kind"] == "touchdown"][1:]
+    tos = [e for e in run.events if e["kind"] == "takeoff"]
+    assert len(tds) >= 5
+    for r, td, to in zip(run.records, tds, tos, strict=False):
+        assert td["cause"] == "contact" and to["hop"] == r["hop"] == td["hop"] - 1
+        assert 0.0 < r["touchdown_time_error_s"] < 3e-3
+        v, want = np.array(td["foot_velocity_m_s"]), np.array(to["landing_velocity_m_s"])
+        assert np.max(np.abs(v - want)) < 0.05

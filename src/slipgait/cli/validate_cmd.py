@@ -25,6 +25,7 @@ _CLOSED_LOOP_ONLY = (
     "flight_gains",
     "momentum_gain",
     "foot_motion",
+    "landing_clearance",
     "settle_landing",
     "step_height",
     "tile_length",
@@ -158,6 +159,14 @@ def register(sub) -> None:
         "foot's measured acceleration in the linearization and the SLIP)",
     )
     p.add_argument(
+        "--landing-clearance",
+        type=float,
+        metavar="M",
+        help="closed loop, with the stabilizer: the planned landing ends this high above the "
+        "ground (m) and the foot then approaches it in a straight line at the planned landing "
+        "velocity until the contact is sensed (default 0: off, the plan's end is the touchdown)",
+    )
+    p.add_argument(
         "--settle-landing",
         action="store_true",
         default=None,
@@ -250,6 +259,11 @@ def closed_loop_settings(args):
         gains = replace(gains, momentum_gain=k)
     if args.foot_motion is not None:
         gains = replace(gains, foot_motion=args.foot_motion)
+    if args.landing_clearance is not None:
+        c = args.landing_clearance
+        if not (math.isfinite(c) and 0 <= c <= 0.01):
+            raise ConfigError("--landing-clearance", f"expected a height in [0, 0.01] m, got {c!r}")
+        gains = replace(gains, landing_clearance=c)
     settings = ClosedLoopSettings(**over)
     return settings, gains
 

@@ -64,6 +64,18 @@ copied:
   ground at the plan's end at that velocity
   (:func:`slipgait.validation.closed_loop.landing_planner`); a planner may return the
   flight profile too, ``(target, flight time, profile)``, when it reshapes the plan.
+* **Approach** (``landing_clearance = h_c > 0``, planned landings only; off by default).  With
+  the plan's end as the touchdown, the foot's velocity at the contact is the plan's at the
+  instant the ground is met, and the gaits at speed swing the foot in fast and stop it just at
+  the ground: at 1.0 m/s MuJoCo's foot decelerates horizontally at ~350 m/s^2 over the last
+  ms (3.3 m/s 12 ms before the plan's end, measured 2026-12-15), so a contact a step early or
+  late lands it tenths of m/s off the commanded velocity.  With the approach the landing
+  planner aims the foot at ``h_c`` above the ground at the plan's end, moving at the commanded
+  landing velocity ``v_land = (vx, -speed)``; from there to the sensed contact (no plan-end
+  touchdown) the torques give the free chain's foot ``a_f = K_v (v_land - v_f)`` (eq. 8 with
+  the foot's acceleration given, the angles' accelerations and the torques unknown), a
+  straight line at the landing velocity (downward at least :data:`APPROACH_MIN_SPEED`), so the
+  contact's timing does not change the foot's velocity at it.
 * **Flight.**  The plan's computed torques for the measured torso and foot state
   (:meth:`FlightDynamics.solve`, eqs. 8-10) plus a PD on the prescribed joints' tracking error,
   applied through the same flight dynamics at the measured posture (computed torque)::
@@ -106,7 +118,7 @@ from slipgait.control.flight import (
 from slipgait.control.stabilizer import HopFeedback
 from slipgait.control.sync import SyncGains, SynchronizationController, slip_initial_state
 from slipgait.errors import ConfigError, SimulationFailure
-from slipgait.models.chain import PlanarChain, flight_mass_matrix
+from slipgait.models.chain import PlanarChain, flight_bias, flight_mass_matrix
 from slipgait.models.geometry import polar_maps
 from slipgait.models.layout import FLIGHT, state_labels, touchdown_layout
 from slipgait.slip.model import Slip
@@ -128,6 +140,12 @@ RECOMMENDED_STANCE_GAINS = SyncGains(kp=2500.0, kd=100.0)
 the default gait's 68 ms stance, where the paper's Kp = 8, Kd = 6 (poles -2, -4) remove 13 %
 of it.  The default of :class:`HopperGains` for a controller on another engine's state, where
 the errors do not start at zero (soft contact, held torques)."""
+
+
+APPROACH_MIN_SPEED = 0.02
+"""m/s: the straight approach (:attr:`HopperGains.landing_clearance`) moves the foot down at
+least this fast (a feedback may command a landing at rest, which would never reach the
+ground)."""
 
 
 def _check_gain(name: str, value: float) -> None:
@@ -172,6 +190,14 @@ class HopperGains:
         the moment ``m r a_t`` about the CoM, ``L' = K_L (L_td - L)``.  The SLIP is then
         integrated alongside (as with ``"frame"``) so that the tracking PD does not cancel it.
         0 (default): off.
+    landing_clearance : float
+        m; > 0 (planned landings only): the landing planner aims the foot at this height
+        above the ground at the plan's end, moving at the commanded landing velocity, and from
+        the plan's end to the sensed contact the foot is driven at that velocity (a straight
+        approach, module docstring, "Approach"), instead of the plan's end being the
+        touchdown.  0 (default): off.
+    approach_gain : float
+        1/s, the approach's velocity loop ``a_f = K_v (v_land - v_f)``.
     """
 
     stance: SyncGains = RECOMMENDED_STANCE_GAINS
@@ -180,8 +206,17 @@ class HopperGains:
     impact_estimate: bool = True
     foot_motion: str = "pinned"
     momentum_gain: float = 0.0
+    landing_clearance: float = 0.0
+    approach_gain: float = 200.0
 
     def __post_init__(self) -> None:
+        _check_gain("controller.landing_clearance", self.landing_clearance)
+        _check_gain("controller.approach_gain", self.approach_gain)
+        if self.landing_clearance > 0.01:
+            raise ConfigError(
+                "controller.landing_clearance",
+                f"must be at most 0.01 m, got {self.landing_clearance!r}",
+            )
         _check_gain("controller.flight_kp", self.flight_kp)
         _check_gain("controller.flight_kd", self.flight_kd)
         _check_gain("controller.momentum_gain", self.momentum_gain)
@@ -520,7 +555,9 @@ class HoppingController:
         if hop.landing is not None:
             # a planned landing: the planner corrects the target rates and the flight time so
             # that the foot meets the ground at the plan's end at the commanded velocity
-            height = float(foot[1]) - self.ground  # the foot above the ground it touched
+            # the foot above the ground it touched (less the approach's clearance: the plan
+            # then ends that high above the ground)
+            height = float(foot[1]) - self.ground - self.gains.landing_clearance
             planned = self.landing(
                 q, dq, height, np.asarray(foot_velocity, float), target, hop.flight_time_offset,
                 hop.landing, hop.profile, gait.flight_time,
@@ -569,6 +606,10 @@ class HoppingController:
                 "state": hop.takeoff_state,
                 "cause": cause,
                 "planned_flight_time_s": float(plan.duration),
+                # a planned landing's commanded foot velocity at the plan's end (vx, vy), m/s
+                "landing_velocity_m_s": None
+                if hop.landing is None
+                else [hop.landing[0], -hop.landing[1]],
             }
         )
 
@@ -646,8 +687,11 @@ class HoppingController:
         tau = t - fl.t0
         if not contact:
             self._left_ground = True
+        approach = self.gains.landing_clearance > 0 and self.current.landing is not None
         if (contact and self._left_ground) or (
-            tau >= fl.plan.duration and float(foot[1]) - self.ground <= self.landing_tolerance
+            not approach
+            and tau >= fl.plan.duration
+            and float(foot[1]) - self.ground <= self.landing_tolerance
         ):
             self._touchdown(t, q, dq, foot, foot_velocity, "contact" if contact else "plan_end")
             if self.gains.foot_motion != "pinned":
@@ -655,6 +699,8 @@ class HoppingController:
             return self._stance_torque(self._stance, t, q, dq)
         if self.gains.foot_motion != "pinned":
             self._measure_foot(t, foot_velocity)
+        if approach and tau >= fl.plan.duration:
+            return self._approach_torque(q, dq, foot_velocity)
         y = FLIGHT.empty()
         y[FLIGHT.q_top], y[FLIGHT.dq_top] = q[-1], dq[-1]
         y[FLIGHT.foot], y[FLIGHT.foot_v] = foot, foot_velocity
@@ -746,6 +792,28 @@ class HoppingController:
         if not np.any(dv):
             return out.torque
         return out.torque + np.linalg.solve(out.decoupling, dv)
+
+    def _approach_torque(self, q: np.ndarray, dq: np.ndarray, foot_velocity) -> np.ndarray:
+        """The straight approach (:attr:`HopperGains.landing_clearance`): the torques that give
+        the free chain's foot the acceleration ``a_f = K_v (v_land - v_f)``, ``v_land`` the
+        hop's commanded landing velocity ``(vx, -speed)``; from eq. 8 with the foot's
+        acceleration given and the angles' accelerations and the torques unknown::
+
+            [ M[:, angles]  -B ] (q'', u) = -h - M[:, foot] a_f
+        """
+        ch = self.chain
+        n = ch.n
+        vx, speed = self.current.landing
+        v = np.asarray(foot_velocity, dtype=float)
+        speed = max(speed, APPROACH_MIN_SPEED)  # a commanded landing at rest would never land
+        a_f = self.gains.approach_gain * (np.array([vx, -speed]) - v)
+        mm = flight_mass_matrix(ch.cmat, ch.w, ch.total_mass, q)
+        h = flight_bias(ch.cmat, ch.w, ch.total_mass, ch.gravity, q, dq)
+        k = np.empty((n + 2, n + 2))
+        k[:, :n] = mm[:, :n]
+        k[:, n:] = -self._actuation_flight()
+        z = np.linalg.solve(k, -h - mm[:, n:] @ a_f)
+        return z[n:]
 
     def _flight_correction(self, q: np.ndarray, dq: np.ndarray, plan, tau: float) -> np.ndarray:
         """du of the module docstring: the torques that add ``v`` to the prescribed joints'

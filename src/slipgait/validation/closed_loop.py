@@ -896,8 +896,12 @@ def closed_loop_summary(
             "impact_estimate": gains.impact_estimate,
             "foot_motion": gains.foot_motion,
             "momentum_gain_1_s": gains.momentum_gain,
+            "landing_clearance_m": gains.landing_clearance,
+            "approach_gain_1_s": gains.approach_gain,
             "slip_integration": "solve_ivp DOP853 rtol 1e-10 atol 1e-12, touchdown to takeoff",
-            "touchdown": "sensed contact, or the end of the flight plan",
+            "touchdown": "sensed contact"
+            if gains.landing_clearance > 0
+            else "sensed contact, or the end of the flight plan",
         },
         "stabilizer": stabilizer,
         "control_rate_hz": 1.0 / (run.settings.steps_per_control * run.settings.timestep),
