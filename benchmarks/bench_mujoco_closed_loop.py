@@ -18,9 +18,10 @@ and without the hop-to-hop stabilizer, and prints one JSON object per run and a 
 of :class:`slipgait.control.hopper.HopperGains` (default: off, the paper's stance);
 ``--landing-clearance M`` with the planned landing ending M above the ground and a straight
 approach at the landing velocity from there (``HopperGains.landing_clearance``);
-``--settle-landing`` with the planned landing that ends the foot's acceleration
-(``ClosedLoopSettings.settle_landing``); ``--timestep`` sets MuJoCo's step (the control runs
-at every step).
+``--straight-landing`` with the loop whose foot lands straight down after that approach
+(``run_closed_loop_job(straight_landing=True)``); ``--settle-landing`` with the planned
+landing that ends the foot's acceleration (``ClosedLoopSettings.settle_landing``);
+``--timestep`` sets MuJoCo's step (the control runs at every step).
 
 ``--contact`` chooses the contact of every run: MuJoCo's default (the headline), ``firm``
 (1 ms) or ``stiff`` (0.1 ms, with a 5e-5 s step).
@@ -184,6 +185,13 @@ def main() -> None:
         "approaches the ground straight at the landing velocity; 0: off)",
     )
     ap.add_argument(
+        "--straight-landing",
+        action="store_true",
+        help="the loop that lands the foot straight down after a straight approach "
+        "(run_closed_loop_job straight_landing; momentum gain and clearance then default to "
+        "1000 1/s and 0.2 mm)",
+    )
+    ap.add_argument(
         "--contact",
         choices=("default", "firm", "stiff"),
         default="default",
@@ -234,6 +242,7 @@ def main() -> None:
                 stabilizer=stab,
                 figures=False,
                 animation=False,
+                straight_landing=args.straight_landing,
                 **kw,
             )
             fail = s["failure"]
@@ -242,7 +251,9 @@ def main() -> None:
                 "stabilizer": s["stabilizer"],
                 "momentum_gain_1_s": gains.momentum_gain,
                 "foot_motion": gains.foot_motion,
-                "landing_clearance_m": gains.landing_clearance,
+                "landing_clearance_m": s["controller_settings"]["landing_clearance_m"],
+                "momentum_gain_run_1_s": s["controller_settings"]["momentum_gain_1_s"],
+                "impact_model": s["controller_settings"]["impact_model"],
                 "contact": s["settings"]["contact"]["preset"],
                 "control_rate_hz": s["control_rate_hz"],
                 "timestep_s": settings.timestep,

@@ -333,6 +333,8 @@ def test_cli_feed_forward_still_replays(tmp_path):
         (["--landing-clearance=-1e-4"], "--landing-clearance"),
         (["--landing-clearance", "0.05"], "--landing-clearance"),
         (["--controller", "feed-forward", "--landing-clearance", "1e-4"], "--landing-clearance"),
+        (["--controller", "feed-forward", "--straight-landing"], "--straight-landing"),
+        (["--straight-landing", "--speed-schedule", "0.2:3"], "--straight-landing"),
         (["--hops", "0"], "--hops"),
     ],
 )
@@ -641,3 +643,91 @@ def test_approach_lands_at_the_commanded_velocity_in_mujoco(gait, loop_and_feedb
         assert 0.0 < r["touchdown_time_error_s"] < 3e-3
         v, want = np.array(td["foot_velocity_m_s"]), np.array(to["landing_velocity_m_s"])
         assert np.max(np.abs(v - want)) < 0.05
+
+
+# =============================================================================================
+# 7. The straight landing: the touchdown of a momentum-regulated stance, its loop, in MuJoCo
+# =============================================================================================
+
+
+def test_leg_impact_keeps_the_impulse_along_the_leg_and_sets_the_momentum(gait):
+    """leg_impact against the plastic impact: where the plastic impulse already lies along the
+    leg (a foot velocity chosen for it) and L is kept, the two are the same impact; otherwise
+    the impulse's component along the leg is the plastic one, L after it is the one asked for,
+    and the CoM's velocity changes by P / m (momentum), the foot at rest after it (to 1e-12
+    relative: one linear solve)."""
+    from slipgait.control.hopper import leg_impact
+
+    chain = gait.problem.chain
+    x = gait.touchdown.vector
+    q, dq = x[:3], x[3:]
+    c = chain.com(q)
+    e = c / np.hypot(*c)
+    mm = chain.flight_mass_matrix(q)
+    inv = np.linalg.inv(mm)[3:, 3:]  # J M^-1 J^T, J = [0 I]
+    v_along = -inv @ (0.02 * e)  # the foot velocity whose plastic impulse is 0.02 N s along e
+    plastic, p_plastic = chain.foot_impact(q, dq, v_along)
+    np.testing.assert_allclose(p_plastic, 0.02 * e, rtol=1e-12)
+    same, p_same = leg_impact(chain, q, dq, v_along)
+    np.testing.assert_allclose(same, plastic, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(p_same, p_plastic, rtol=1e-12, atol=1e-15)
+    v = np.array([0.0, -0.1])  # straight down: the plastic impulse has a part across the leg
+    _, p0 = chain.foot_impact(q, dq, v)
+    l_star = chain.angular_momentum_about_com(q, dq) + 3e-4
+    dq_plus, p = leg_impact(chain, q, dq, v, l_star)
+    assert abs(p0 @ np.array([e[1], -e[0]])) > 1e-3  # the case is not the trivial one
+    assert p @ e == pytest.approx(p0 @ e, rel=1e-12)
+    assert chain.angular_momentum_about_com(q, dq_plus) == pytest.approx(l_star, rel=1e-12)
+    v_com = v + chain.com_velocity(q, dq) + p / chain.total_mass
+    np.testing.assert_allclose(chain.com_velocity(q, dq_plus), v_com, rtol=1e-12, atol=1e-15)
+
+
+@pytest.fixture(scope="module")
+def straight_loop(gait):
+    from slipgait.analysis.stabilize import LEG_IMPACT_INPUTS, controlled_leg_impact
+
+    loop = controlled_leg_impact(gait, 0.07, approach=2e-4)
+    return loop, LEG_IMPACT_INPUTS
+
+
+def test_straight_landing_loop_is_a_fixed_point_with_a_constant_momentum(gait, straight_loop):
+    """The loop of controlled_leg_impact repeats its touchdown state (residual <= 1e-9, the
+    solver's acceptance) with the landing's horizontal velocity 0, keeps the gait's speed
+    (to 1e-6 m/s), and from any touchdown state lands with its own L* (the regulated stance:
+    to rounding)."""
+    from slipgait.analysis.stabilize import controlled_map, loop_hop_speed
+
+    loop, _ = straight_loop
+    chain = gait.problem.chain
+    assert loop.base["landing_vx"] == 0.0 and loop.approach == 2e-4
+    x_next, _ = controlled_map(loop, loop.nominal, np.zeros(0), ())
+    np.testing.assert_allclose(x_next, loop.nominal, rtol=0, atol=1e-9)
+    assert loop_hop_speed(loop) == pytest.approx(gait_metrics_of(gait.problem)["speed"], abs=1e-6)
+    l_star = chain.angular_momentum_about_com(loop.nominal[:3], loop.nominal[3:])
+    x = loop.nominal + np.array([0.0, 0.0, 0.0, 0.05, -0.05, 0.1])
+    x2, _ = controlled_map(loop, x, np.zeros(0), ())
+    assert chain.angular_momentum_about_com(x2[:3], x2[3:]) == pytest.approx(l_star, rel=1e-9)
+
+
+def test_straight_landing_in_mujoco_default_contact(tmp_path):
+    """The job's straight landing on MuJoCo's default contact at the default gait, 5 hops:
+    every stance within the issue's bars (foot slip < 1 mm: observed <= 0.19 mm over 200 hops;
+    force RMS <= 5 % of the SLIP's peak: observed 3.7 %; CoM RMS <= 1 mm: observed 0.1 mm), the
+    controller on the leg impact with the straight approach, and the loop the feedback's."""
+    from slipgait.jobs.validate import run_closed_loop_job
+
+    s = run_closed_loop_job(
+        default_config(), tmp_path / "v", hops=5, figures=False, animation=False,
+        straight_landing=True,
+    )  # fmt: skip
+    assert s["hops_completed"] == 5 and s["failure"] is None
+    assert "leg_impact_feedback" in s["stabilizer"]
+    cs = s["controller_settings"]
+    assert cs["impact_model"] == "leg" and cs["landing_clearance_m"] == 2e-4
+    assert cs["momentum_gain_1_s"] == 1000.0
+    rows = list(csv.DictReader((tmp_path / "v" / "hops.csv").open()))
+    assert len(rows) == 5
+    for r in rows:
+        assert float(r["foot_slip_m"]) < 1e-3
+        assert float(r["force_error_rms_rel"]) <= 0.05
+        assert float(r["com_vs_slip_rms_m"]) <= 1e-3

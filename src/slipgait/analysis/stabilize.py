@@ -35,6 +35,7 @@ import numpy as np
 
 from slipgait.analysis.periodic import GaitSolveFailure, PeriodicGait, solve_equations
 from slipgait.control.flight import DEFAULT_HOLD_TIME
+from slipgait.control.hopper import APPROACH_MIN_SPEED, approach_dynamics, leg_impact
 from slipgait.control.stabilizer import INPUT_LIMITS, INPUTS, HopFeedback, hop_command
 from slipgait.engines import get_engine
 from slipgait.errors import ConfigError, SimulationFailure
@@ -59,6 +60,10 @@ __all__ = [
     "design_feedback",
     "stabilizing_feedback",
     "LANDING_FALLBACKS",
+    "LEG_IMPACT_INPUTS",
+    "controlled_leg_impact",
+    "leg_impact_feedback",
+    "loop_hop_speed",
 ]
 
 METHODS = ("lqr", "deadbeat")
@@ -166,6 +171,14 @@ class ControlledGait:
     base: dict
     section: str = "plan_end"
     impact_energy_loss_J: float = 0.0
+    impact: str = "plastic"
+    """``"plastic"``: the hop ends with our model's plastic impact; ``"leg"``: with
+    :func:`slipgait.control.hopper.leg_impact` to the nominal state's angular momentum
+    (:func:`controlled_leg_impact`)."""
+    approach: float = 0.0
+    """m; > 0: the planned landing ends this high above the ground and the foot then moves on
+    at its landing velocity to the ground (the controller's straight approach,
+    ``HopperGains.landing_clearance``; :func:`_approach`)."""
 
     @property
     def landing_speed(self) -> float | None:
@@ -206,6 +219,8 @@ def _plan_end_hop(loop: ControlledGait, x, u, inputs):
     displacement over the cycle time, m/s) and apex rise (``v_y^2 / 2 g`` at takeoff, m)."""
     adj = dict(zip(inputs, np.asarray(u, dtype=float), strict=True))
     problem = _adjusted_problem(loop.gait, x, loop.target, loop.base, adj)
+    if loop.approach > 0:
+        problem = replace(problem, planned_ground_height=float(loop.approach))
     st = stance_layout(problem.chain.n)
     stance, _, flight, plan = get_engine(problem.options.engine).to_plan_end(problem)
     y_to = stance.final_state
@@ -213,12 +228,42 @@ def _plan_end_hop(loop: ControlledGait, x, u, inputs):
     q, dq, _ = flight.model.full_state(plan.duration, y)
     v = y[FLIGHT.foot_v]
     ch = problem.chain
-    dq_plus, _ = ch.foot_impact(q, dq, v)
+    t_approach = 0.0
+    if loop.approach > 0:
+        q, dq, t_approach = _approach(ch, q, dq, v, float(y[FLIGHT.foot][1]))
+    if loop.impact == "leg":
+        n = ch.n
+        l_star = ch.angular_momentum_about_com(loop.nominal[:n], loop.nominal[n:])
+        dq_plus, _ = leg_impact(ch, q, dq, v, l_star)
+    else:
+        dq_plus, _ = ch.foot_impact(q, dq, v)
     loss = ch.kinetic_energy(q, dq, v) - ch.kinetic_energy(q, dq_plus)
-    speed = float(y[FLIGHT.foot][0]) / (stance.t1 + plan.duration)
+    speed = float(y[FLIGHT.foot][0] + v[0] * t_approach) / (stance.t1 + plan.duration + t_approach)
     vy_to = float(ch.com_velocity(y_to[st.q], y_to[st.dq])[1])
     apex = 0.5 * max(vy_to, 0.0) ** 2 / ch.gravity
     return np.concatenate((q, dq_plus)), float(loss), speed, apex
+
+
+def _approach(ch, q, dq, v, height: float):
+    """The straight approach from the plan's end: the foot moves on at its velocity ``v``
+    (no acceleration, :func:`slipgait.control.hopper.approach_dynamics`) from ``height`` to
+    the ground, over ``height / max(-v_y, APPROACH_MIN_SPEED)`` s (the controller's rule);
+    the angles and rates at its end and its duration, by ``solve_ivp`` (DOP853, rtol 1e-10,
+    atol 1e-12)."""
+    from scipy.integrate import solve_ivp
+
+    n = ch.n
+    t_a = max(height, 0.0) / max(-float(v[1]), APPROACH_MIN_SPEED)
+    if t_a == 0.0:
+        return q, dq, 0.0
+
+    def rhs(_t, s):
+        ddq, _ = approach_dynamics(ch, s[:n], s[n:], np.zeros(2))
+        return np.concatenate((s[n:], ddq))
+
+    sol = solve_ivp(rhs, (0.0, t_a), np.concatenate((q, dq)), method="DOP853", rtol=1e-10,
+                    atol=1e-12)  # fmt: skip
+    return sol.y[:n, -1], sol.y[n:, -1], t_a
 
 
 def controlled_map(
@@ -441,3 +486,115 @@ def stabilizing_feedback(
         raise failure
     fb = design_feedback(loop, control.method, rho=control.rho, far_rho=control.far_rho)
     return loop, fb
+
+
+LEG_IMPACT_INPUTS = ("target_theta1", "target_theta2", "stiffness", "rest_length", "landing_vy")
+"""The inputs of the loop of :func:`controlled_leg_impact`: its landing's horizontal velocity is
+held at 0 (the foot's slip on a soft contact follows it), the rest as :data:`PLANNED_INPUTS`."""
+
+
+def controlled_leg_impact(
+    gait: PeriodicGait,
+    landing: float,
+    hold_time: float = DEFAULT_HOLD_TIME,
+    approach: float = 0.0,
+) -> ControlledGait:
+    """The loop around ``gait`` whose foot lands straight down at ``landing`` m/s (horizontal
+    landing velocity 0) and whose stance regulates the angular momentum: the hop ends with
+    :func:`slipgait.control.hopper.leg_impact` to the angular momentum ``L*`` of the loop's
+    own touchdown state (the impact's impulse across the leg is replaced by the one that gives
+    ``L*``: the regulated stance of a controller with ``HopperGains(momentum_gain > 0,
+    impact_model="leg")``).  ``L`` is then the same at every touchdown, and the fixed point
+    has the touchdown state and the rest-length preload (the energy balance: the impulse
+    across the leg may add kinetic energy as well as take it, e.g. +4 mJ at the default gait
+    with a 0.07 m/s landing, so the preload may come out negative) as unknowns, with the
+    gait's speed and apex rise kept (as :func:`controlled`; 8 equations, one of them, L's, met
+    by construction, 7 unknowns).  The loop's touchdown state is not the gait's: its ``L*``
+    is the one that keeps the speed and the apex with a straight-down landing.
+    ``approach`` (m): the plan ends that high above the ground and the foot moves on straight
+    at its landing velocity to it (:attr:`ControlledGait.approach`; the controller's
+    ``HopperGains.landing_clearance``).
+    Raises GaitSolveFailure where the fixed point is not found or the foot scuffs."""
+    if not (np.isfinite(landing) and 0.0 < landing <= 1.0):
+        raise ConfigError("control.landing_speed", f"must lie in (0, 1] m/s, got {landing}")
+    profile = gait.problem.profile
+    if profile.hold_time != hold_time:
+        gait = replace(
+            gait, problem=replace(gait.problem, profile=replace(profile, hold_time=hold_time))
+        )
+    n = gait.problem.chain.n
+    x_star = gait.touchdown.vector
+    base = {"landing_vy": float(landing), "landing_vx": 0.0, "rest_length": 0.0}
+
+    def loop_at(z):
+        return ControlledGait(
+            gait,
+            z[: 2 * n],
+            x_star,
+            {**base, "rest_length": float(z[2 * n])},
+            impact="leg",
+            approach=float(approach),
+        )
+
+    _, _, speed0, apex0 = _plan_end_hop(ControlledGait(gait, x_star, x_star, {}), x_star, (), ())
+
+    def fixed_point(z):
+        try:
+            x_next, _, speed, apex = _plan_end_hop(loop_at(z), z[: 2 * n], (), ())
+        except ConfigError as exc:  # an input beyond its bounds: a failed trial point
+            raise SimulationFailure("invalid_input", "solver", 0.0, str(exc)) from None
+        return np.concatenate((x_next - z[: 2 * n], [speed - speed0, 10.0 * (apex - apex0)]))
+
+    raw = solve_equations(fixed_point, np.append(x_star, 0.0), max_iterations=60, size=2 * n + 2)
+    err = float(np.linalg.norm(fixed_point(raw.x)))
+    if err > 1e-9:
+        raise GaitSolveFailure(
+            f"no periodic gait with a {landing:g} m/s straight-down landing: the fixed point of "
+            f"the hop-to-hop map has residual {err:.2e}",
+            raw.x,
+            err,
+            int(raw.nfev),
+            state_labels(touchdown_layout(n)) + (("rest_length", "1"),),
+        )
+    c = loop_at(raw.x)
+    _, loss = controlled_map(c, c.nominal, np.zeros(0), ())
+    _check_no_scuff(c, landing)
+    return replace(c, impact_energy_loss_J=loss)
+
+
+def leg_impact_feedback(
+    gait: PeriodicGait, control: ControlOptions | None = None, approach: float = 0.0
+) -> tuple[ControlledGait, HopFeedback]:
+    """The loop of :func:`controlled_leg_impact` at ``control.landing_speed`` (with the straight
+    approach from ``approach`` m) and its feedback (:func:`design_feedback` on
+    :data:`LEG_IMPACT_INPUTS`, ``control``'s method and weights)."""
+    control = control if control is not None else ControlOptions()
+    loop = controlled_leg_impact(gait, control.landing_speed, control.hold_time, approach)
+    fb = design_feedback(
+        loop, control.method, LEG_IMPACT_INPUTS, rho=control.rho, far_rho=control.far_rho
+    )
+    return loop, fb
+
+
+def _check_no_scuff(loop: ControlledGait, landing: float) -> None:
+    """The event-based hop of the loop's fixed point must not meet the ground before its plan
+    ends (with an approach the plan ends above the ground: the touchdown comes after it)."""
+    problem = _adjusted_problem(loop.gait, loop.nominal, loop.target, loop.base, {})
+    if loop.approach > 0:
+        problem = replace(problem, planned_ground_height=float(loop.approach))
+    hop = get_engine(problem.options.engine).hop(problem)
+    early = -hop.residual["touchdown_time_minus_plan_s"]
+    if early > 1e-6:
+        raise GaitSolveFailure(
+            f"no periodic gait with a {landing:g} m/s straight-down landing: its foot reaches "
+            f"the ground {early:.3g} s before the plan ends (the swing scuffs)",
+            loop.nominal,
+            0.0,
+            0,
+        )
+
+
+def loop_hop_speed(loop: ControlledGait) -> float:
+    """m/s: the speed of the hop the loop repeats (from its nominal touchdown state, its own
+    impact and approach: the foot's displacement over the cycle time)."""
+    return float(_plan_end_hop(loop, loop.nominal, (), ())[2])

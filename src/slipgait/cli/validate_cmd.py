@@ -26,6 +26,7 @@ _CLOSED_LOOP_ONLY = (
     "momentum_gain",
     "foot_motion",
     "landing_clearance",
+    "straight_landing",
     "settle_landing",
     "step_height",
     "tile_length",
@@ -165,6 +166,15 @@ def register(sub) -> None:
         help="closed loop, with the stabilizer: the planned landing ends this high above the "
         "ground (m) and the foot then approaches it in a straight line at the planned landing "
         "velocity until the contact is sensed (default 0: off, the plan's end is the touchdown)",
+    )
+    p.add_argument(
+        "--straight-landing",
+        action="store_true",
+        default=None,
+        help="closed loop: the hop-to-hop loop whose foot lands straight down (no horizontal "
+        "velocity: no slip on a soft contact) at 0.07 m/s after a straight approach from 0.2 mm "
+        "(--landing-clearance), the touchdown's impulse across the leg taken back by the "
+        "stance's angular momentum regulation (--momentum-gain, default then 1000)",
     )
     p.add_argument(
         "--settle-landing",
@@ -349,6 +359,8 @@ def _run_closed_loop(args) -> int:
         )
     if args.speed is not None and args.gait is not None:
         raise ConfigError("--speed", "solves for a gait: drop --gait")
+    if schedule is not None and args.straight_landing:
+        raise ConfigError("--straight-landing", "one gait and its own loop: drop --speed-schedule")
     settings, gains = closed_loop_settings(args)
     config = load_config(args.config, args.set)
     # the input files and the output path before the progress bar: a bad one is one line
@@ -374,6 +386,7 @@ def _run_closed_loop(args) -> int:
             figures=not args.no_figures,
             animation=not args.no_animation,
             progress=tick,
+            straight_landing=bool(args.straight_landing),
         )
     s = summary
     fail = s["failure"]

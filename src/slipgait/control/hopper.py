@@ -75,7 +75,12 @@ copied:
   touchdown) the torques give the free chain's foot ``a_f = K_v (v_land - v_f)`` (eq. 8 with
   the foot's acceleration given, the angles' accelerations and the torques unknown), a
   straight line at the landing velocity (downward at least :data:`APPROACH_MIN_SPEED`), so the
-  contact's timing does not change the foot's velocity at it.
+  contact's timing does not change the foot's velocity at it.  The approach ends at the sensed
+  contact or when the foot's measured height reaches the ground it last touched (cause
+  ``"ground"``; from 90 % of the plan on), whichever comes first: on a soft contact the force
+  that the sensor needs comes only after some penetration, while the approach would still be
+  pushing the foot along the ground (on a ground of unknown steps a lower tile is then met
+  late and a higher one by the contact).
 * **Flight.**  The plan's computed torques for the measured torso and foot state
   (:meth:`FlightDynamics.solve`, eqs. 8-10) plus a PD on the prescribed joints' tracking error,
   applied through the same flight dynamics at the measured posture (computed torque)::
@@ -125,6 +130,9 @@ from slipgait.slip.model import Slip
 
 __all__ = [
     "FOOT_MOTIONS",
+    "IMPACT_MODELS",
+    "leg_impact",
+    "approach_dynamics",
     "RECOMMENDED_STANCE_GAINS",
     "HopperGains",
     "NominalGait",
@@ -134,6 +142,50 @@ __all__ = [
 
 FOOT_MOTIONS = ("pinned", "frame")
 """How the stance treats the foot (:attr:`HopperGains.foot_motion`)."""
+
+IMPACT_MODELS = ("plastic", "leg")
+"""How the controller brings a measured touchdown to the post-impact state
+(:attr:`HopperGains.impact_model`, :func:`leg_impact`)."""
+
+
+def leg_impact(
+    chain: PlanarChain, q, dq, foot_velocity, momentum: float | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    r"""The touchdown of a stance that regulates its angular momentum: ``(q'+, P)``.
+
+    The plastic impact (:meth:`PlanarChain.foot_impact`) stops the foot with the impulse
+    ``P0``; of it, the part along the leg ``e = c / |c|`` (``c`` the CoM about the foot) has no
+    moment about the CoM, the part across it changes ``L``.  A stance whose momentum
+    regulation (:attr:`HopperGains.momentum_gain`) holds ``L`` at ``L*`` takes that part back
+    and gives ``L*`` instead: this impact keeps ``P0``'s component along the leg and replaces
+    the one across it by the impulse along ``e_phi = (cos phi, -sin phi)`` whose moment
+    ``|c| P_phi`` brings ``L`` from its value before the touchdown to ``L*`` (``momentum``;
+    None: ``L`` unchanged).  The state after it has the foot at rest, the CoM velocity
+    ``v_f + J_c q'^- + P / m`` and the angular momentum ``L*``::
+
+        [ J_c ]            [ v_f + J_c q'^- + P / m ]
+        [ J_L ] q'^+   =   [ L*                     ],    P = (P0 . e) e + P_phi e_phi
+
+    (``J_L`` the row with ``L = J_L q'``, linear in the rates).  Returns ``q'^+`` (rad/s) and
+    ``P`` (N s).  With a foot at rest and ``L* = L`` it is the identity.
+    """
+    q = np.asarray(q, dtype=float)
+    dq = np.asarray(dq, dtype=float)
+    v = np.asarray(foot_velocity, dtype=float)
+    _, p0 = chain.foot_impact(q, dq, v)
+    c = chain.com(q)
+    r = float(np.hypot(*c))
+    e = c / r
+    e_phi = np.array([e[1], -e[0]])
+    l_pre = chain.angular_momentum_about_com(q, dq)
+    l_star = l_pre if momentum is None else float(momentum)
+    impulse = float(p0 @ e) * e + (l_star - l_pre) / r * e_phi
+    jc = chain.com_jacobian(q)
+    v_com = v + jc @ dq + impulse / chain.total_mass
+    j_l = np.array([chain.angular_momentum_about_com(q, row) for row in np.eye(chain.n)])
+    dq_plus = np.linalg.solve(np.vstack((jc, j_l)), np.append(v_com, l_star))
+    return dq_plus, impulse
+
 
 RECOMMENDED_STANCE_GAINS = SyncGains(kp=2500.0, kd=100.0)
 """Error poles of the synchronization at -50 1/s (double): an error decays by e^-3.4 within
@@ -146,6 +198,27 @@ APPROACH_MIN_SPEED = 0.02
 """m/s: the straight approach (:attr:`HopperGains.landing_clearance`) moves the foot down at
 least this fast (a feedback may command a landing at rest, which would never reach the
 ground)."""
+
+
+def approach_dynamics(
+    chain: PlanarChain, q, dq, foot_acceleration
+) -> tuple[np.ndarray, np.ndarray]:
+    r"""The free chain in flight with its foot's acceleration ``a_f`` given (the straight
+    approach of :attr:`HopperGains.landing_clearance`): eq. 8 with the angles' accelerations
+    and the two joint torques unknown::
+
+        [ M[:, angles]  -B ] (q'', u) = -h - M[:, foot] a_f
+
+    Returns ``(q'', u)`` (rad/s^2, N m)."""
+    n = chain.n
+    q = np.asarray(q, dtype=float)
+    mm = flight_mass_matrix(chain.cmat, chain.w, chain.total_mass, q)
+    h = flight_bias(chain.cmat, chain.w, chain.total_mass, chain.gravity, q, dq)
+    k = np.zeros((n + 2, 2 * n - 1))
+    k[:, :n] = mm[:, :n]
+    k[:n, n:] = -chain.actuation
+    z = np.linalg.solve(k, -h - mm[:, n:] @ np.asarray(foot_acceleration, dtype=float))
+    return z[:n], z[n:]
 
 
 def _check_gain(name: str, value: float) -> None:
@@ -198,6 +271,13 @@ class HopperGains:
         touchdown.  0 (default): off.
     approach_gain : float
         1/s, the approach's velocity loop ``a_f = K_v (v_land - v_f)``.
+    impact_model : str
+        :data:`IMPACT_MODELS`: ``"plastic"`` (default: our model's impact,
+        :meth:`PlanarChain.foot_impact`) or ``"leg"`` (:func:`leg_impact` to the angular
+        momentum of the gait's nominal touchdown state: the touchdown as a stance with the
+        momentum regulation sees it; the loop of
+        :func:`slipgait.analysis.stabilize.controlled_leg_impact` is designed on it; with
+        ``momentum_gain > 0``).
     """
 
     stance: SyncGains = RECOMMENDED_STANCE_GAINS
@@ -208,6 +288,7 @@ class HopperGains:
     momentum_gain: float = 0.0
     landing_clearance: float = 0.0
     approach_gain: float = 200.0
+    impact_model: str = "plastic"
 
     def __post_init__(self) -> None:
         _check_gain("controller.landing_clearance", self.landing_clearance)
@@ -220,6 +301,11 @@ class HopperGains:
         _check_gain("controller.flight_kp", self.flight_kp)
         _check_gain("controller.flight_kd", self.flight_kd)
         _check_gain("controller.momentum_gain", self.momentum_gain)
+        if self.impact_model not in IMPACT_MODELS:
+            raise ConfigError(
+                "controller.impact_model",
+                f"expected one of {', '.join(IMPACT_MODELS)}, got {self.impact_model!r}",
+            )
         if self.foot_motion not in FOOT_MOTIONS:
             raise ConfigError(
                 "controller.foot_motion",
@@ -445,12 +531,17 @@ class HoppingController:
         v = np.asarray(foot_velocity, dtype=float)
         # the plastic impact of a foot that arrives moving down (one that is still rising at
         # the plan's end is not stopped by the ground: its rates are taken as measured)
-        impact = self.gains.impact_estimate and v[1] < 0.0
-        dq_plus = ch.foot_impact(q, dq, v)[0] if impact else dq.copy()
-        x = np.concatenate((q, dq_plus))
-        self.hop += 1
-        k = self.hop
+        k = self.hop + 1
         gait = self.gait(k)
+        if self.gains.impact_estimate and self.gains.impact_model == "leg":
+            n = ch.n
+            l_star = ch.angular_momentum_about_com(gait.touchdown[:n], gait.touchdown[n:])
+            dq_plus = leg_impact(ch, q, dq, v, l_star)[0]
+        else:
+            impact = self.gains.impact_estimate and v[1] < 0.0
+            dq_plus = ch.foot_impact(q, dq, v)[0] if impact else dq.copy()
+        x = np.concatenate((q, dq_plus))
+        self.hop = k
         fb = gait.feedback
         if fb is not None:
             cmd = fb.command(x)
@@ -688,12 +779,18 @@ class HoppingController:
         if not contact:
             self._left_ground = True
         approach = self.gains.landing_clearance > 0 and self.current.landing is not None
-        if (contact and self._left_ground) or (
-            not approach
-            and tau >= fl.plan.duration
-            and float(foot[1]) - self.ground <= self.landing_tolerance
+        height = float(foot[1]) - self.ground
+        # the approach's touchdown: the foot measured at the ground it last touched (the
+        # contact's force builds over a soft contact's penetration: 0.5 N comes ~1 ms after
+        # the foot meets it, and the approach would push the foot along the ground till then)
+        reached = approach and tau >= 0.9 * fl.plan.duration and height <= 0.0
+        if (
+            (contact and self._left_ground)
+            or reached
+            or (not approach and tau >= fl.plan.duration and height <= self.landing_tolerance)
         ):
-            self._touchdown(t, q, dq, foot, foot_velocity, "contact" if contact else "plan_end")
+            cause = "contact" if contact else "ground" if reached else "plan_end"
+            self._touchdown(t, q, dq, foot, foot_velocity, cause)
             if self.gains.foot_motion != "pinned":
                 self._measure_foot(t, foot_velocity)
             return self._stance_torque(self._stance, t, q, dq)
@@ -796,24 +893,12 @@ class HoppingController:
     def _approach_torque(self, q: np.ndarray, dq: np.ndarray, foot_velocity) -> np.ndarray:
         """The straight approach (:attr:`HopperGains.landing_clearance`): the torques that give
         the free chain's foot the acceleration ``a_f = K_v (v_land - v_f)``, ``v_land`` the
-        hop's commanded landing velocity ``(vx, -speed)``; from eq. 8 with the foot's
-        acceleration given and the angles' accelerations and the torques unknown::
-
-            [ M[:, angles]  -B ] (q'', u) = -h - M[:, foot] a_f
-        """
-        ch = self.chain
-        n = ch.n
+        hop's commanded landing velocity ``(vx, -speed)`` (:func:`approach_dynamics`)."""
         vx, speed = self.current.landing
         v = np.asarray(foot_velocity, dtype=float)
         speed = max(speed, APPROACH_MIN_SPEED)  # a commanded landing at rest would never land
         a_f = self.gains.approach_gain * (np.array([vx, -speed]) - v)
-        mm = flight_mass_matrix(ch.cmat, ch.w, ch.total_mass, q)
-        h = flight_bias(ch.cmat, ch.w, ch.total_mass, ch.gravity, q, dq)
-        k = np.empty((n + 2, n + 2))
-        k[:, :n] = mm[:, :n]
-        k[:, n:] = -self._actuation_flight()
-        z = np.linalg.solve(k, -h - mm[:, n:] @ a_f)
-        return z[n:]
+        return approach_dynamics(self.chain, q, dq, a_f)[1]
 
     def _flight_correction(self, q: np.ndarray, dq: np.ndarray, plan, tau: float) -> np.ndarray:
         """du of the module docstring: the torques that add ``v`` to the prescribed joints'

@@ -33,7 +33,28 @@ from slipgait.io.results import (
     write_validation_directory,
 )
 
-__all__ = ["run_validate_job", "run_closed_loop_job", "parse_speed_schedule"]
+__all__ = [
+    "run_validate_job",
+    "run_closed_loop_job",
+    "parse_speed_schedule",
+    "STRAIGHT_LANDING_SPEED",
+    "STRAIGHT_LANDING_CLEARANCE",
+    "STRAIGHT_LANDING_GAINS",
+]
+
+STRAIGHT_LANDING_SPEED = 0.07
+"""m/s: the straight landing's downward foot speed (``straight_landing``).  Measured
+2026-12-15 on MuJoCo's default contact, 200 hops at 1.0 m/s with a 0.2 mm clearance: 0.1 m/s
+gave the force within 5.2 % of the SLIP's (RMS), 0.07 m/s 4.2 %; both slipped under 0.8 mm."""
+STRAIGHT_LANDING_CLEARANCE = 2e-4
+"""m: the straight landing's approach starts this high above the ground (at 0.07 m/s: ~3 ms).
+Measured as above at 0.5 m/s and a 0.1 m/s landing: 0.1 mm let the foot arrive at -0.04 +-
+0.04 m/s horizontally (slip up to 1.1 mm), 0.2 mm 0.37 mm, 0.3 mm 0.39 mm."""
+STRAIGHT_LANDING_GAINS = {"momentum_gain": 1000.0, "approach_gain": 1000.0}
+"""The controller's gains the straight landing needs where they are not given: the stance's
+angular momentum regulation (1/s; it takes the touchdown's impulse across the leg back) and
+the approach's velocity loop (1/s; 200 1/s converged only 20-40 % within the ~2 ms
+approach)."""
 
 
 def run_validate_job(
@@ -244,6 +265,39 @@ def _speed_of(gait) -> float:
     return float(gait_metrics_of(gait.problem)["speed"])
 
 
+def _straight_landing(config: Config, gains, stabilizer: bool):
+    """The controller's gains, the feedback designer, its description and the loop's speed
+    (gait -> m/s) of ``straight_landing`` (:func:`run_closed_loop_job`)."""
+    from slipgait.control.hopper import HopperGains
+
+    gains = HopperGains() if gains is None else gains
+    default = HopperGains()
+    over = {
+        k: v for k, v in STRAIGHT_LANDING_GAINS.items() if getattr(gains, k) == getattr(default, k)
+    }
+    clearance = gains.landing_clearance or STRAIGHT_LANDING_CLEARANCE
+    gains = replace(gains, impact_model="leg", landing_clearance=clearance, **over)
+    if not stabilizer:
+        return gains, None, "off (--no-stabilizer)", None
+    from slipgait.analysis.stabilize import leg_impact_feedback, loop_hop_speed
+
+    control = replace(config.control, landing_speed=STRAIGHT_LANDING_SPEED)
+    loops: dict = {}
+
+    def design(gait):
+        loops[id(gait)] = loop, fb = leg_impact_feedback(gait, control, clearance)
+        return fb
+
+    def speed(gait):
+        return loop_hop_speed(loops[id(gait)][0])
+
+    source = (
+        f"slipgait.analysis.stabilize.leg_impact_feedback ({control.method}, straight-down "
+        f"landing at {STRAIGHT_LANDING_SPEED:g} m/s from {clearance * 1e3:g} mm)"
+    )
+    return gains, design, source, speed
+
+
 # ============================================================================ closed loop
 def run_closed_loop_job(
     config: Config,
@@ -260,13 +314,19 @@ def run_closed_loop_job(
     animation: bool = True,
     progress: Callable[[int, int], None] | None = None,
     command: str = "validate",
+    straight_landing: bool = False,
 ) -> dict:
     """Run the closed-loop controller in MuJoCo and write ``out_dir`` (module docstring).
 
     ``hops`` (default 10) or ``schedule`` ([(speed, hops), ...]) say how long; ``speed`` or
     ``gait_path`` choose the gait (default: the periodic gait nearest the configured touchdown
     state).  ``feedback_design(gait) -> HopFeedback`` replaces the stabilization module's
-    ``design_feedback``.  Returns the summary (validation.json).
+    ``design_feedback``.  ``straight_landing``: the loop whose foot lands straight down after
+    a straight approach (:func:`slipgait.analysis.stabilize.leg_impact_feedback` at
+    :data:`STRAIGHT_LANDING_SPEED` from ``gains.landing_clearance`` or
+    :data:`STRAIGHT_LANDING_CLEARANCE`; the controller with ``impact_model="leg"`` and
+    :data:`STRAIGHT_LANDING_GAINS` where ``gains`` leaves them at their defaults).  Returns the
+    summary (validation.json).
     """
     from slipgait.validation.closed_loop import (
         HOP_COLUMNS,
@@ -285,7 +345,15 @@ def run_closed_loop_job(
     if speed is not None and gait_path is not None:
         raise ConfigError("--speed", "solves for a gait: drop --gait")
     settings = ClosedLoopSettings() if settings is None else settings
-    design, source = _design(stabilizer, feedback_design, config)
+    loop_speed = None
+    if straight_landing:
+        if schedule is not None or feedback_design is not None:
+            raise ConfigError(
+                "--straight-landing", "one gait and its own loop: drop --speed-schedule"
+            )
+        gains, design, source, loop_speed = _straight_landing(config, gains, stabilizer)
+    else:
+        design, source = _design(stabilizer, feedback_design, config)
     t_gait0 = time.perf_counter()
     if schedule is not None:
         count: list = []
@@ -303,7 +371,7 @@ def run_closed_loop_job(
         gspeed = _speed_of(gait)
         records = [_gait_record(gait, fb, gspeed, hops, 0)]
         if fb is not None:  # the loop the feedback repeats need not be the gait itself
-            gspeed = _loop_speed(gait, fb)
+            gspeed = _loop_speed(gait, fb) if loop_speed is None else loop_speed(gait)
             records[0]["loop_speed_m_s"] = gspeed
         nominal = _nominal(gait, fb, gspeed)
 

@@ -898,6 +898,7 @@ def closed_loop_summary(
             "momentum_gain_1_s": gains.momentum_gain,
             "landing_clearance_m": gains.landing_clearance,
             "approach_gain_1_s": gains.approach_gain,
+            "impact_model": gains.impact_model,
             "slip_integration": "solve_ivp DOP853 rtol 1e-10 atol 1e-12, touchdown to takeoff",
             "touchdown": "sensed contact"
             if gains.landing_clearance > 0
