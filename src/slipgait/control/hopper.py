@@ -18,7 +18,9 @@ copied:
   ground it last touched; default: any height.)  The measured state ``(q, q'^-)`` with the
   foot's measured velocity ``v_f`` is brought to the post-impact rates ``q'^+`` by the plastic
   impact of our model (:meth:`PlanarChain.foot_impact`) when the foot arrives moving down
-  (identity for a foot at rest; ``impact_estimate=False`` uses the measured rates as they are).
+  (identity for a foot at rest; ``impact_estimate=False`` uses the measured rates as they are;
+  ``impact_model="leg"``: :func:`leg_impact` to the gait's angular momentum instead, the
+  touchdown of a stance that regulates it, the straight landing's loop).
   The hop-to-hop feedback (:class:`~slipgait.control.stabilizer.HopFeedback`) maps
   ``x = (q, q'^+)`` to the coming hop's command (the flight's target posture and flight-time
   offset, the stance's k/m factor and rest-length preload).  The SLIP is re-initialised from
