@@ -78,11 +78,7 @@ copied:
   the foot's acceleration given, the angles' accelerations and the torques unknown), a
   straight line at the landing velocity (downward at least :data:`APPROACH_MIN_SPEED`), so the
   contact's timing does not change the foot's velocity at it.  The approach ends at the sensed
-  contact or when the foot's measured height reaches the ground it last touched (cause
-  ``"ground"``; from 90 % of the plan on), whichever comes first: on a soft contact the force
-  that the sensor needs comes only after some penetration, while the approach would still be
-  pushing the foot along the ground (on a ground of unknown steps a lower tile is then met
-  late and a higher one by the contact).
+  contact.
 * **Flight.**  The plan's computed torques for the measured torso and foot state
   (:meth:`FlightDynamics.solve`, eqs. 8-10) plus a PD on the prescribed joints' tracking error,
   applied through the same flight dynamics at the measured posture (computed torque)::
@@ -782,16 +778,10 @@ class HoppingController:
             self._left_ground = True
         approach = self.gains.landing_clearance > 0 and self.current.landing is not None
         height = float(foot[1]) - self.ground
-        # the approach's touchdown: the foot measured at the ground it last touched (the
-        # contact's force builds over a soft contact's penetration: 0.5 N comes ~1 ms after
-        # the foot meets it, and the approach would push the foot along the ground till then)
-        reached = approach and tau >= 0.9 * fl.plan.duration and height <= 0.0
-        if (
-            (contact and self._left_ground)
-            or reached
-            or (not approach and tau >= fl.plan.duration and height <= self.landing_tolerance)
+        if (contact and self._left_ground) or (
+            not approach and tau >= fl.plan.duration and height <= self.landing_tolerance
         ):
-            cause = "contact" if contact else "ground" if reached else "plan_end"
+            cause = "contact" if contact else "plan_end"
             self._touchdown(t, q, dq, foot, foot_velocity, cause)
             if self.gains.foot_motion != "pinned":
                 self._measure_foot(t, foot_velocity)
