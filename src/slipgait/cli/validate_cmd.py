@@ -25,6 +25,8 @@ _CLOSED_LOOP_ONLY = (
     "flight_gains",
     "momentum_gain",
     "foot_motion",
+    "landing_clearance",
+    "straight_landing",
     "settle_landing",
     "step_height",
     "tile_length",
@@ -158,6 +160,23 @@ def register(sub) -> None:
         "foot's measured acceleration in the linearization and the SLIP)",
     )
     p.add_argument(
+        "--landing-clearance",
+        type=float,
+        metavar="M",
+        help="closed loop, with the stabilizer: the planned landing ends this high above the "
+        "ground (m) and the foot then approaches it in a straight line at the planned landing "
+        "velocity until the contact is sensed (default 0: off, the plan's end is the touchdown)",
+    )
+    p.add_argument(
+        "--straight-landing",
+        action="store_true",
+        default=None,
+        help="closed loop: the hop-to-hop loop whose foot lands straight down (no horizontal "
+        "velocity: no slip on a soft contact) at 0.07 m/s after a straight approach from 0.2 mm "
+        "(--landing-clearance), the touchdown's impulse across the leg taken back by the "
+        "stance's angular momentum regulation (--momentum-gain, default then 1000)",
+    )
+    p.add_argument(
         "--settle-landing",
         action="store_true",
         default=None,
@@ -250,6 +269,11 @@ def closed_loop_settings(args):
         gains = replace(gains, momentum_gain=k)
     if args.foot_motion is not None:
         gains = replace(gains, foot_motion=args.foot_motion)
+    if args.landing_clearance is not None:
+        c = args.landing_clearance
+        if not (math.isfinite(c) and 0 <= c <= 0.01):
+            raise ConfigError("--landing-clearance", f"expected a height in [0, 0.01] m, got {c!r}")
+        gains = replace(gains, landing_clearance=c)
     settings = ClosedLoopSettings(**over)
     return settings, gains
 
@@ -335,6 +359,8 @@ def _run_closed_loop(args) -> int:
         )
     if args.speed is not None and args.gait is not None:
         raise ConfigError("--speed", "solves for a gait: drop --gait")
+    if schedule is not None and args.straight_landing:
+        raise ConfigError("--straight-landing", "one gait and its own loop: drop --speed-schedule")
     settings, gains = closed_loop_settings(args)
     config = load_config(args.config, args.set)
     # the input files and the output path before the progress bar: a bad one is one line
@@ -360,6 +386,7 @@ def _run_closed_loop(args) -> int:
             figures=not args.no_figures,
             animation=not args.no_animation,
             progress=tick,
+            straight_landing=bool(args.straight_landing),
         )
     s = summary
     fail = s["failure"]
