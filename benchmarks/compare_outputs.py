@@ -12,7 +12,8 @@ by column, relative to the column's largest magnitude, bound 1e-12, and every nu
 summary.json and gait.json except wall times), ``gait sweep`` along the flight time (3 steps),
 ``slip map`` (a small stiffness map), ``compare`` and ``validate --engine mujoco`` (2 hops).
 Prints the worst relative difference per file and exits 1 if any exceeds its bound.
-Timing fields (``*time*``, ``*_s`` of wall clocks, ``wall``) are excluded: they are measured.
+Timing fields (``*time*``, ``timings``, ``*_s`` of wall clocks, ``wall``) are excluded: they
+are measured.
 """
 
 from __future__ import annotations
@@ -51,7 +52,7 @@ DEFAULT_BOUND = 1e-9
 """The trajectory of the default hop must agree to 1e-12 (the issue); the other numbers, which
 pass through solvers whose termination may differ in the last digits, to 1e-9."""
 
-_TIMING = ("time", "wall", "_per_s", "hops_per_s", "speedup", "machine", "date", "python")
+_TIMING = ("time", "timing", "wall", "_per_s", "hops_per_s", "speedup", "machine", "date", "python")
 
 
 def _is_timing(key: str) -> bool:
