@@ -556,3 +556,66 @@ def test_a_blind_step_up_meets_the_slow_end_of_the_default_swing(default_loop):
     assert 0.02 < early < 0.045  # measured 31.3 ms; a 5 mm step at 0.1 m/s would be 50 ms
     posture = np.array(step_hop.next_touchdown["theta"]) - loop.nominal[:3]
     assert np.max(np.abs(posture)) > 0.2  # measured (-0.089, +0.316, -0.245) rad
+
+
+# ------------------------------------------------------------------ the landing window
+WINDOW = {"landing_window": 0.008, "landing_speed": 0.4, "surprise_time": 0.002}
+"""The landing-window loop measured for blind steps (README "Sustained hopping")."""
+
+
+@pytest.fixture(scope="module")
+def window_loop():
+    from slipgait.analysis.stabilize import stabilizing_feedback
+
+    gait = find_periodic_gait(default_config().problem)
+    return stabilizing_feedback(gait, ControlOptions(stabilize=True, **WINDOW))
+
+
+def test_landing_window_descends_steadily_on_both_engines():
+    """The window's foot path (control.flight.landing_window_plan): from 8 mm above the
+    touchdown point the foot comes down at the planned velocity, reaches the ground at the
+    plan's end, and a 5 mm lower ground is met on the continued descent ~12.5 ms later at
+    about the same velocity; the two engines agree on that touchdown."""
+    gait = find_periodic_gait(default_config().problem)
+    base = replace(
+        gait.problem,
+        profile=replace(gait.problem.profile, landing_window=0.008, window_overrun=0.008),
+        landing_speed=0.4, landing_vx=0.0, target=gait.touchdown,
+    )  # fmt: skip
+    tds = []
+    for engine in ("fast", "reference"):
+        p = replace(base, ground_height=-0.005, options=replace(base.options, engine=engine))
+        hop = get_engine(engine).hop(p)
+        plan = hop.plan
+        assert plan.window_start > 0.0
+        # the window starts h / v = 20 ms before the plan's end (to round-off)
+        assert abs(plan.duration - plan.window_start - 0.02) < 1e-12
+        late = hop.residual["touchdown_time_minus_plan_s"]
+        # 5 mm at 0.4 m/s: 12.5 ms; 1 ms allowed for the path's fit and the torso's estimate
+        assert abs(late - 0.0125) < 1e-3
+        sol = hop.flight.raw.sol
+        for tau in np.linspace(plan.window_start, plan.duration + 0.9 * late, 9):
+            v = sol(tau)[4:6]  # foot velocity (FLIGHT layout)
+            # steady: within 0.05 m/s of the planned (0, -0.4) over the window and past it
+            assert np.max(np.abs(v - (0.0, -0.4))) < 0.05
+        td = hop.next_touchdown
+        tds.append(np.concatenate((td["theta"], td["dtheta"], td["foot_velocity"])))
+    # 1e-7: both integrate to rtol 1e-11 with different step sequences and event solvers
+    np.testing.assert_allclose(tds[0], tds[1], atol=1e-7)
+
+
+@pytest.mark.parametrize("height", [0.005, -0.005])
+def test_a_blind_step_is_recovered_with_the_landing_window(window_loop, height):
+    """Issue 12's blind +-5 mm step at the default gait, with the landing window and the
+    nominal stance after a surprising touchdown (README "Sustained hopping"): the foot meets
+    the step inside the window (about 12.5 ms from the plan's end, not 31 ms early as
+    without it), the loop completes 30 hops and ends within 1e-3 of its fixed point (the bar
+    as benchmarks/sustained.py judges it)."""
+    loop, fb = window_loop
+    records, failure, step_hop = _blind_step(loop, fb, height)
+    assert failure is None and len(records) == 30
+    off = step_hop.residual["touchdown_time_minus_plan_s"]
+    # the window reaches 8 mm up and 8 mm down: a 5 mm step is met 12.5 ms off at 0.4 m/s
+    assert abs(abs(off) - 0.0125) < 2e-3 and np.sign(off) == -np.sign(height)
+    assert records[4]["deviation"] > 0.3  # a real disturbance (measured 1.2 and 0.9)
+    assert records[-1]["deviation"] < 1e-3

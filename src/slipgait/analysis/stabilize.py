@@ -137,6 +137,30 @@ class ControlOptions:
         check=within(0.0, 1.0),
     )
 
+    landing_window: float = option(
+        0.0,
+        unit="m",
+        doc="landing window: the swing brings the foot this far above its touchdown point and "
+        "lowers it from there at the landing velocity (control.flight.landing_window_plan; "
+        "0: none)",
+        check=within(0.0, 0.03),
+    )
+    window_overrun: float = option(
+        0.008,
+        unit="m",
+        doc="landing window: its descent continues this far below the planned ground past the "
+        "plan's end",
+        check=within(0.0, 0.03),
+    )
+
+    surprise_time: float = option(
+        0.0,
+        unit="s",
+        doc="a touchdown sensed more than this before or after its plan's end (a ground the "
+        "plan did not know): the stance there runs on the nominal inputs (0: off)",
+        check=within(0.0, 0.1),
+    )
+
     def __post_init__(self) -> None:
         validate(self)
 
@@ -237,6 +261,7 @@ def controlled(
     landing: float | None = None,
     seed: ControlledGait | None = None,
     hold_time: float = DEFAULT_HOLD_TIME,
+    window: tuple[float, float] = (0.0, 0.0),
 ) -> ControlledGait:
     """The loop around ``gait``: the paper's at-rest landing (``landing=None``), or a planned
     landing at ``landing`` m/s straight down (0: at rest).  For a transversal landing
@@ -250,21 +275,27 @@ def controlled(
     the loop of the default gait, with a 0.02 m/s landing, hopped backward at -0.19 m/s
     instead of the gait's +0.109, measured 2026-12-15).
     With a planned landing the gait's flight profile holds the posture past the plan's end
-    with ``hold_time`` (s, :mod:`slipgait.control.flight`; nothing before it changes)."""
+    with ``hold_time`` (s, :mod:`slipgait.control.flight`; nothing before it changes), and
+    ``window = (height, overrun)`` (m) gives its plan a landing window
+    (:func:`slipgait.control.flight.landing_window_plan`; height 0: none)."""
     x_star = gait.touchdown.vector
     if landing is None:
         return ControlledGait(gait, x_star, x_star.copy(), {})
     profile = gait.problem.profile
-    if profile.hold_time != hold_time:
-        gait = replace(
-            gait, problem=replace(gait.problem, profile=replace(profile, hold_time=hold_time))
-        )
+    shaped = replace(
+        profile, hold_time=hold_time, landing_window=float(window[0]),
+        window_overrun=float(window[1]),
+    )  # fmt: skip
+    if shaped != profile:
+        gait = replace(gait, problem=replace(gait.problem, profile=shaped))
     if not (np.isfinite(landing) and 0.0 <= landing <= 1.0):
         raise ConfigError("control.landing_speed", f"must lie in [0, 1] m/s, got {landing}")
     base = {"landing_vy": float(landing), "landing_vx": 0.0, "rest_length": 0.0}
     if landing == 0.0:
         return ControlledGait(gait, x_star, x_star.copy(), base)
     n = gait.problem.chain.n
+    if window[0] > 0.0:
+        gait = _window_lifted(gait, x_star, base)
 
     scale = np.array([0.1, 0.01])  # m/s of the landing's vx, 1 of the preload: z of order 1
 
@@ -305,6 +336,29 @@ def controlled(
     _, loss = controlled_map(c, c.nominal, np.zeros(0), ())
     _check_lands_at_plan_end(c, landing)
     return replace(c, impact_energy_loss_J=loss)
+
+
+WINDOW_LIFT_ROUNDS = 3
+"""Times :func:`controlled` lifts a landing-window loop's swing at its nominal hop."""
+
+
+def _window_lifted(gait: PeriodicGait, x_star, base: dict) -> PeriodicGait:
+    """``gait`` with the swing offsets that its planned landing lifts to at the nominal hop
+    (:meth:`~slipgait.hybrid.engine.Engine.planned_landing`: with a landing window the swing
+    must stay above the window's start once it has risen above it): the loop's own profile, so
+    that near its fixed point no hop needs a lift (a lift is a discrete change of the plan,
+    and the map must be smooth for the fixed point and the linearization)."""
+    engine = get_engine(gait.problem.options.engine)
+    st = stance_layout(gait.problem.chain.n)
+    for _ in range(WINDOW_LIFT_ROUNDS):
+        problem = _adjusted_problem(gait, x_star, x_star, base, {})
+        stance, _ = engine.stance(problem)
+        y = stance.final_state
+        planned = engine.planned_landing(problem, y[st.q], y[st.dq], 0.0)
+        if planned.profile == gait.problem.profile:
+            break
+        gait = replace(gait, problem=replace(gait.problem, profile=planned.profile))
+    return gait
 
 
 def _check_lands_at_plan_end(loop: ControlledGait, landing: float) -> None:
@@ -433,11 +487,15 @@ def stabilizing_feedback(
     failure = None
     for v in tries:
         try:
-            loop = controlled(gait, v, seed, control.hold_time)
+            loop = controlled(
+                gait, v, seed, control.hold_time, (control.landing_window, control.window_overrun)
+            )
             break
         except GaitSolveFailure as exc:
             failure = failure or exc
     else:
         raise failure
     fb = design_feedback(loop, control.method, rho=control.rho, far_rho=control.far_rho)
+    if control.surprise_time > 0.0:
+        fb = replace(fb, surprise_time=float(control.surprise_time))
     return loop, fb

@@ -67,6 +67,7 @@ __all__ = [
     "quintic_coefficients",
     "ballistic_flight_time",
     "plan_flight",
+    "landing_window_plan",
     "FlightDynamics",
 ]
 
@@ -133,6 +134,15 @@ class FlightProfile:
         check=within(0.0, 1.0),
     )
 
+    landing_window: float = 0.0
+    """m: with a planned landing (and only there), the swing brings the foot this far above
+    its touchdown point at the start of a landing window and lowers it steadily from there
+    (:func:`landing_window_plan`); 0: no window.  Set by ``[control] landing_window``, not a
+    ``[flight]`` key."""
+    window_overrun: float = 0.0
+    """m: how far below the planned ground the window's descent is continued past the plan's
+    end (a lower ground than planned)."""
+
     def __post_init__(self) -> None:
         object.__setattr__(self, "early", tuple(float(v) for v in self.early))
         object.__setattr__(self, "late", tuple(float(v) for v in self.late))
@@ -170,6 +180,11 @@ class PolynomialProfile:
     coeffs: np.ndarray
     duration: float
     hold: float = 0.0
+    window_start: float = 0.0
+    """s: where a landing window begins (:func:`landing_window_plan`); 0: none.  From there
+    on the joints follow :attr:`window_coeffs`, polynomials in ``tau - window_start``
+    (continued past T_f, no hold)."""
+    window_coeffs: np.ndarray | None = None
 
     @property
     def degree(self) -> int:
@@ -221,6 +236,8 @@ class PolynomialProfile:
 
     def evaluate(self, tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(q, q', q'') at time ``tau`` since takeoff (past T_f: the hold, module docstring)."""
+        if self.window_start > 0.0 and tau >= self.window_start:
+            return _horner(self.window_coeffs, tau - self.window_start)
         if self.hold > 0.0 and tau > self.duration:
             q1, dq1, _ = self._polynomial(self.duration)
             decay = math.exp(-(tau - self.duration) / self.hold)
@@ -239,14 +256,19 @@ class PolynomialProfile:
                 dq.append(a1 + t * (2.0 * a2 + 3.0 * t * a3))
                 ddq.append(2.0 * a2 + 6.0 * t * a3)
             return np.array(q), np.array(dq), np.array(ddq)
-        q = np.zeros(a.shape[0])
-        dq = np.zeros(a.shape[0])
-        ddq = np.zeros(a.shape[0])
-        for k in range(a.shape[1] - 1, -1, -1):  # Horner for the value and both derivatives
-            ddq = ddq * tau + 2.0 * dq
-            dq = dq * tau + q
-            q = q * tau + a[:, k]
-        return q, dq, ddq
+        return _horner(a, tau)
+
+
+def _horner(a: np.ndarray, tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(q, q', q'') of the polynomials with power-basis coefficients ``a`` (rows per joint)."""
+    q = np.zeros(a.shape[0])
+    dq = np.zeros(a.shape[0])
+    ddq = np.zeros(a.shape[0])
+    for k in range(a.shape[1] - 1, -1, -1):  # Horner for the value and both derivatives
+        ddq = ddq * tau + 2.0 * dq
+        dq = dq * tau + q
+        q = q * tau + a[:, k]
+    return q, dq, ddq
 
 
 CubicProfile = PolynomialProfile
@@ -349,6 +371,161 @@ def plan_flight(
     if not (math.isfinite(tf) and tf > 0):
         return None
     return profile.plan(q[: n - 1], dq[: n - 1], target_q[: n - 1], target_dq[: n - 1], tf)
+
+
+WINDOW_STEPS = 6
+"""RK4 steps of the landing window's foot path over the window (past the plan's end in
+proportion); the path only shapes the plan (the planned landing makes its end exact): with 6
+steps the default gait's window path moves by < 1e-6 rad against 24 steps."""
+WINDOW_EARLIEST = 0.4
+"""The landing window starts no earlier than this fraction of the flight."""
+
+
+def _window_rates(chain: PlanarChain, q, com_velocity, foot_velocity, momentum) -> np.ndarray:
+    """The joint rates q' with which the foot moves at ``foot_velocity`` while the CoM moves at
+    ``com_velocity`` (ground frame) and the angular momentum about the CoM is ``momentum``:
+    ``J_c(q) q' = v_c - v_f`` (the CoM relative to the foot) and ``A(q) q' = L``, one 3 x 3
+    solve.  With the link CoMs' Jacobians ``J_i[:, j] = G_ij (cos q_j, -sin q_j)`` (lever
+    ``G_ij`` = l_j below link i, d_i on it, 0 above), ``J_c = sum_i m_i J_i / M`` and
+    ``A_j = sum_i m_i (p_i x (J_i - J_c)[:, j]) - I_j`` (p_i about the CoM): the
+    ``angular_momentum_about_com`` of the chain, written as its matrix (a numpy expression
+    instead of three calls: the planned landing evaluates it ~50 times per plan)."""
+    n = chain.n
+    c, s = np.cos(q), np.sin(q)
+    lever = np.tril(np.broadcast_to(chain.length, (n, n)), -1) + np.diag(chain.d)
+    jx, jy = lever * c, -lever * s
+    mass = chain.m
+    mtot = float(mass.sum())
+    jcx, jcy = mass @ jx / mtot, mass @ jy / mtot
+    pos = chain.link_coms(q)
+    pos = pos - mass @ pos / mtot
+    a = mass @ (pos[:, :1] * (jy - jcy) - pos[:, 1:] * (jx - jcx)) - chain.inertia
+    m = np.vstack((jcx, jcy, a))
+    b = np.concatenate((np.asarray(com_velocity) - np.asarray(foot_velocity), [momentum]))
+    return np.linalg.solve(m, b)
+
+
+def landing_window_plan(
+    chain: PlanarChain,
+    q: np.ndarray,
+    dq: np.ndarray,
+    plan: PolynomialProfile,
+    torso_angle: float,
+    foot_velocity,
+    height: float,
+    overrun: float,
+) -> PolynomialProfile | None:
+    r"""``plan`` (from the takeoff state (q, q') to its target at T_f) in two segments, the
+    second a landing window.
+
+    The window's foot path: the foot at ``height`` (m) above its touchdown point at
+    ``T_w = T_f - height / v`` (``v = -foot_velocity[1]``, m/s, downward), moving at
+    ``foot_velocity`` (ground frame) until the plan's end, where it reaches the ground in the
+    plan's target posture, and on past it for ``overrun`` (m) more.  In flight the CoM is
+    ballistic, ``v_c(tau) = v_c(0) - g tau e_y``, and the angular momentum about it, L, is that
+    of the takeoff, so the posture along that path solves (the foot moving at ``v_f``)::
+
+        J_c(q) q' = v_c(tau) - v_f,      A(q) q' = L                (3 equations, 3 rates)
+
+    integrated (RK4, :data:`WINDOW_STEPS`) from the target posture (the plan's shank and thigh
+    at T_f, the torso at ``torso_angle``) back to T_w and on to ``T_e = T_f + overrun / v``.
+
+    * Before T_w: ``plan``'s own rule over the shorter time T_w, toward the path's angle and
+      rate at T_w (the quintic's offsets keep its swing's shape), plus
+      ``c s^3 (1 - s)^2 + c_0 s^2 (1 - s)^3`` (s = tau / T_w; nothing changes at either end
+      but the accelerations: ``c`` sets the one at T_w to the path's, so that the joints'
+      motion is C^2 there, ``c_0`` keeps the plan's at takeoff, so that the foot lifts off
+      as planned).
+    * From T_w: a quintic in ``tau - T_w`` with the path's angle, rate and acceleration at
+      T_w, the plan's target angle and rate at T_f (what the planned landing solves for) and
+      the path's angle at T_e: the foot follows the path to the interpolation error, and
+      past T_e the quintic goes on (no hold).
+
+    ``plan_rule(q0, dq0, q1, dq1, duration)`` is not taken here: the first segment is the
+    Hermite cubic plus the same quintic shape as ``plan`` has (its coefficients beyond the
+    cubic, rescaled to T_w).  Returns None when the window would start before
+    :data:`WINDOW_EARLIEST` of the flight, or ``v <= 0``."""
+    m = plan.coeffs.shape[0]
+    tf = plan.duration
+    vf = np.asarray(foot_velocity, dtype=float)
+    v = -float(vf[1])
+    if not (v > 0.0 and height > 0.0):
+        return None
+    tw = tf - height / v
+    te = tf + max(overrun, 0.0) / v
+    if tw < WINDOW_EARLIEST * tf:
+        return None
+    q = np.asarray(q, dtype=float)
+    dq = np.asarray(dq, dtype=float)
+    vc0 = chain.com_velocity(q, dq)  # CoM velocity relative to the foot at rest: ground frame
+    mom = chain.angular_momentum_about_com(q, dq)
+    g = chain.gravity
+
+    def rates(tau, qq):
+        return _window_rates(chain, qq, vc0 + np.array([0.0, -g * tau]), vf, mom)
+
+    q_end, dq_end, _ = plan._polynomial(tf)
+
+    def path(t_end):
+        qq = np.append(q_end, torso_angle)
+        steps = max(2, math.ceil(WINDOW_STEPS * abs(t_end - tf) / (tf - tw)))
+        h = (t_end - tf) / steps
+        tau = tf
+        for _ in range(steps):  # classic RK4 (a smooth 3-D ODE over ~10-30 ms)
+            k1 = rates(tau, qq)
+            k2 = rates(tau + 0.5 * h, qq + 0.5 * h * k1)
+            k3 = rates(tau + 0.5 * h, qq + 0.5 * h * k2)
+            k4 = rates(tau + h, qq + h * k3)
+            qq = qq + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            tau += h
+        return qq, rates(tau, qq)
+
+    qw, dqw = path(tw)
+    eps = 1e-4 * (tf - tw)  # the path's acceleration at T_w: a central difference along it
+    ddqw = (rates(tw + eps, qw + eps * dqw) - rates(tw - eps, qw - eps * dqw)) / (2.0 * eps)
+    qe, _ = path(te)
+    qw, dqw, ddqw, qe = qw[:m], dqw[:m], ddqw[:m], qe[:m]
+
+    # first segment: the cubic to (qw, dqw) at T_w, the plan's shape beyond the cubic
+    def hermite(q1, dq1, duration):
+        return np.array(
+            [hermite_coefficients(q[j], dq[j], q1[j], dq1[j], duration) for j in range(m)]
+        )
+
+    first = np.zeros((m, 8))
+    first[:, :4] = hermite(qw, dqw, tw)
+    if plan.coeffs.shape[1] > 4:  # the quintic's correction s^2 (1-s)^2 (alpha + beta s)
+        cubic = hermite(q_end, dq_end, tf)
+        shape = plan.coeffs.copy()
+        shape[:, :4] -= cubic
+        k = np.arange(shape.shape[1], dtype=float)
+        first[:, : shape.shape[1]] += shape * (tf / tw) ** k  # the same shape in s = tau / T_w
+    _, _, ddq_first = _horner(first, tw)
+    # + c s^3 (1 - s)^2 = c (s^3 - 2 s^4 + s^5): acceleration 2 c / T_w^2 at s = 1
+    c = 0.5 * (ddqw - ddq_first) * tw * tw
+    for power, factor in ((3, 1.0), (4, -2.0), (5, 1.0)):
+        first[:, power] += factor * c / tw**power
+    # + c0 s^2 (1 - s)^3 = c0 (s^2 - 3 s^3 + 3 s^4 - s^5): acceleration 2 c0 / T_w^2 at s = 0,
+    # none at s = 1: the takeoff's acceleration stays the plan's (the foot lifts as planned)
+    c0 = 0.5 * (plan._polynomial(0.0)[2] - _horner(first, 0.0)[2]) * tw * tw
+    for power, factor in ((2, 1.0), (3, -3.0), (4, 3.0), (5, -1.0)):
+        first[:, power] += factor * c0 / tw**power
+    # the window: a quintic in sigma = tau - T_w
+    d1, d2 = tf - tw, te - tw
+    rows = np.array(
+        [
+            [1, 0, 0, 0, 0, 0],
+            [0, 1, 0, 0, 0, 0],
+            [0, 0, 2, 0, 0, 0],
+            [1, d1, d1**2, d1**3, d1**4, d1**5],
+            [0, 1, 2 * d1, 3 * d1**2, 4 * d1**3, 5 * d1**4],
+            [1, d2, d2**2, d2**3, d2**4, d2**5],
+        ]
+    )
+    window = np.linalg.solve(rows, np.array([qw, dqw, ddqw, q_end, dq_end, qe])).T.copy()
+    first.setflags(write=False)
+    window.setflags(write=False)
+    return PolynomialProfile(first, tf, 0.0, tw, window)
 
 
 @dataclass(frozen=True)

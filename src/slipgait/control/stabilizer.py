@@ -156,6 +156,11 @@ class HopFeedback:
     profile: object = None
     """The gait's flight profile (a control.flight.FlightProfile), given to every hop: a
     schedule of gaits changes it with the gait."""
+    surprise_time: float = np.inf
+    """s: a touchdown sensed more than this before or after its plan's end met a ground the
+    plan did not know (a blind step); the stance that starts there runs on the nominal inputs
+    (no adjustment: the deviation it measures comes from the ground, not from the gait, and far
+    outside the linearization), and the feedback acts again from the next touchdown on."""
 
     def __post_init__(self) -> None:
         bad = [name for name in self.inputs if name not in INPUTS]
@@ -185,9 +190,11 @@ class HopFeedback:
             for name, v in zip(self.inputs, u, strict=True)
         }
 
-    def command(self, x: np.ndarray) -> HopCommand:
+    def command(self, x: np.ndarray, touchdown_error: float = 0.0) -> HopCommand:
         """The :class:`HopCommand` for the hop that starts at touchdown state ``x``: the
         nominal target (the gait's touchdown posture) with the adjustments
-        (:func:`hop_command`)."""
+        (:func:`hop_command`); none where the touchdown came ``touchdown_error`` (s, sensed
+        contact time minus the plan's end) more than :attr:`surprise_time` off its plan."""
         base = self.nominal if self.target is None else self.target
-        return hop_command(base, self.base, self.adjustments(x), self.profile)
+        adj = {} if abs(touchdown_error) > self.surprise_time else self.adjustments(x)
+        return hop_command(base, self.base, adj, self.profile)

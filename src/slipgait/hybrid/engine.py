@@ -34,7 +34,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from slipgait.control.flight import CubicProfile
+from slipgait.control.flight import CubicProfile, landing_window_plan
 from slipgait.control.flight import plan_flight as _plan_flight
 from slipgait.errors import ConfigError, SimulationFailure
 from slipgait.hybrid.guards import GS_PLAN_END, GS_STANCE, GS_TOUCHDOWN, GUARD_SETS
@@ -58,6 +58,7 @@ __all__ = [
     "problem_at",
     "raise_failure",
     "no_flight",
+    "windowed",
 ]
 
 EQ11_LABELS = ("theta_top", "dtheta_top", "foot_y", "foot_vy", "foot_vx")
@@ -230,6 +231,20 @@ def plan_flight(problem: HopProblem, q: np.ndarray, dq: np.ndarray, t0: float):
     if plan is None:
         raise no_flight(t0, q, dq)
     return plan
+
+
+def windowed(problem: HopProblem, profile, q, dq, plan, foot_velocity):
+    """``plan`` with the landing window of ``profile`` (``profile.landing_window`` m above the
+    touchdown point, :func:`slipgait.control.flight.landing_window_plan`) toward the foot's
+    planned landing velocity ``foot_velocity`` (m/s; None: no planned landing, no window);
+    ``plan`` itself where there is no window or it does not fit into the flight."""
+    if foot_velocity is None or not profile.landing_window > 0.0:
+        return plan
+    out = landing_window_plan(
+        problem.chain, q, dq, plan, float(problem.flight_target.theta[-1]), foot_velocity,
+        profile.landing_window, profile.window_overrun,
+    )  # fmt: skip
+    return plan if out is None else out
 
 
 def eq11_residual(q_top: float, dq_top: float, foot: np.ndarray, foot_v: np.ndarray, target):
@@ -446,9 +461,12 @@ class Engine(ABC):
         self.check(problem)
         q = np.ascontiguousarray(q, dtype=float)
         dq = np.ascontiguousarray(dq, dtype=float)
+        landing_v = None
         if problem.landing_speed is not None:
+            landing_v = (float(problem.landing_vx), -float(problem.landing_speed))
             problem = self.planned_landing(problem, q, dq, t0)
         plan = self.flight_plan(problem, q, dq, t0)
+        plan = windowed(problem, problem.profile, q, dq, plan, landing_v)
         dyn = self.flight_model(problem, plan)
         y0 = FLIGHT.empty()
         y0[FLIGHT.q_top], y0[FLIGHT.dq_top] = q[-1], dq[-1]
@@ -527,6 +545,7 @@ class Engine(ABC):
             )
             if plan is None:
                 raise no_flight(t0, q, dq)
+            plan = windowed(problem, profile, q, dq, plan, v)  # the torso: target's angle
             raw = self.integrate(
                 problem, self.flight_model(problem, plan), GS_PLAN_END, 0.0, y0, plan.duration
             )
@@ -539,6 +558,15 @@ class Engine(ABC):
             # landing ground (``planned_ground_height``) after it (a step's edge lies under the
             # swing's apex); with no step, the takeoff ground throughout
             ground = np.where(np.arange(ts.size) < np.argmax(heights), 0.0, landing_height)
+            if plan.window_start > 0.0:
+                # a landing window: once the swing has risen above the window's start, it stays
+                # above it until the window (a blind step up to that height meets the foot in
+                # the window, not in a low forward sweep)
+                need = landing_height + profile.landing_window
+                risen = heights >= need
+                if risen.any():
+                    later = (np.arange(ts.size) > np.argmax(risen)) & (ts < plan.window_start)
+                    ground = np.where(later, np.maximum(ground, need), ground)
             i = int(np.argmax(ground - heights))
             dip = (float(ground[i] - heights[i]), float(ts[i]), plan)
             miss_height = y[FLIGHT.foot][1] - landing_height

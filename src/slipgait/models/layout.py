@@ -195,6 +195,8 @@ PARAMS = Layout(
         ("r0_scale", 1),
         ("plan_duration", 1),
         ("hold", 1),
+        ("window_start", 1),
+        ("window", 2 * PLAN_COEFFS),
     )
 )
 """The compiled engine's parameter vector (module docstring)."""
@@ -237,6 +239,8 @@ P_GROUND = PARAMS.offset("ground")
 P_R0_SCALE = PARAMS.offset("r0_scale")
 P_PLAN_DURATION = PARAMS.offset("plan_duration")
 P_HOLD = PARAMS.offset("hold")
+P_WINDOW_START = PARAMS.offset("window_start")
+P_WINDOW = PARAMS.offset("window")
 P_SIZE = PARAMS.size
 
 METRICS = Layout(

@@ -254,6 +254,7 @@ def _hops_until_failure(problem, hops, target, feedback, disturbances, on_hop, k
     results: list[HopResult] = []
     touchdown, t0, foot_x, ground = problem.touchdown, 0.0, 0.0, 0.0
     kpm = problem.stiffness_per_mass
+    surprise = 0.0  # s: the last touchdown's sensed time minus its plan's end
     for k in range(hops):
         q, dq = touchdown.q, touchdown.dq
         if k > 0 and (dist.noise_theta or dist.noise_dtheta):
@@ -267,7 +268,7 @@ def _hops_until_failure(problem, hops, target, feedback, disturbances, on_hop, k
         nominal = None
         over: dict = {}
         if fb is not None:
-            cmd = fb.command(touchdown.vector)
+            cmd = fb.command(touchdown.vector, surprise)
             hop_target = TouchdownState(tuple(cmd.target_q), tuple(cmd.target_dq))
             over = {
                 "flight_time_offset": cmd.flight_time_offset,
@@ -319,5 +320,6 @@ def _hops_until_failure(problem, hops, target, feedback, disturbances, on_hop, k
             on_hop(k, hop, hop_record(hop, k, nominal))
         touchdown = TouchdownState(tuple(td["theta"]), tuple(float(v) for v in dq_plus))
         t0, foot_x = hop.flight.t1, td["foot_position"][0]
+        surprise = float(hop.residual["touchdown_time_minus_plan_s"])
         ground = hop.landing_ground
     return results, None

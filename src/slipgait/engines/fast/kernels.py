@@ -85,6 +85,8 @@ from slipgait.models.layout import (
     P_STIFF,
     P_TF_OFFSET,
     P_W,
+    P_WINDOW,
+    P_WINDOW_START,
     PLAN_COEFFS,
     S_DPHI,
     S_DQ,
@@ -198,6 +200,7 @@ def pack_parameters(problem, slip=None, plan=None) -> np.ndarray:
     if plan is not None:
         pack_plan(p, plan.coeffs, plan.duration)
         p[P_HOLD] = plan.hold
+        pack_window(p, plan.window_start, plan.window_coeffs)
     return p
 
 
@@ -238,6 +241,17 @@ def pack_plan(p: np.ndarray, coeffs: np.ndarray, duration: float) -> None:
     p[P_PLAN : P_PLAN + 2 * PLAN_COEFFS] = block.ravel()
     p[P_PLAN_DEGREE] = float(degree)
     p[P_PLAN_DURATION] = float(duration)
+
+
+def pack_window(p: np.ndarray, start: float, coeffs) -> None:
+    """Write a landing window's start (s; 0: none) and its polynomials in ``tau - start``
+    (2, <= 8 coefficients) into ``p`` (:func:`slipgait.control.flight.landing_window_plan`)."""
+    block = np.zeros((2, PLAN_COEFFS))
+    if start > 0.0:
+        coeffs = np.asarray(coeffs, dtype=float)
+        block[:, : coeffs.shape[1]] = coeffs
+    p[P_WINDOW_START] = float(start)
+    p[P_WINDOW : P_WINDOW + 2 * PLAN_COEFFS] = block.ravel()
 
 
 # ------------------------------------------------------------------------ scalar kernels
@@ -457,10 +471,16 @@ def _polynomial(p, a, degree, tau):
 @_jit
 def plan_profile(p, tau):
     """(q, q', q'') of the two prescribed joints at ``tau`` (the flight profile, eq. 7; past
-    T_f the hold of :class:`~slipgait.control.flight.PolynomialProfile`)."""
+    T_f the hold of :class:`~slipgait.control.flight.PolynomialProfile`; from a landing window's
+    start its second segment)."""
     degree = int(p[P_PLAN_DEGREE])
     hold = p[P_HOLD]
     tf = p[P_PLAN_DURATION]
+    start = p[P_WINDOW_START]
+    if start > 0.0 and tau >= start:  # the landing window's segment, in tau - start
+        q0, dq0, ddq0 = _polynomial(p, P_WINDOW, PLAN_COEFFS - 1, tau - start)
+        q1, dq1, ddq1 = _polynomial(p, P_WINDOW + PLAN_COEFFS, PLAN_COEFFS - 1, tau - start)
+        return q0, q1, dq0, dq1, ddq0, ddq1
     if hold > 0.0 and tau > tf:
         q0, dq0, _ = _polynomial(p, P_PLAN, degree, tf)
         q1, dq1, _ = _polynomial(p, P_PLAN + PLAN_COEFFS, degree, tf)
@@ -491,7 +511,7 @@ def flight_kind_of(p):
     (:mod:`~slipgait.engines.fast.integrate`): the general profile, compiled into the one
     right-hand side of every phase, made the cubic's flight ~12 % slower and the stance ~5 %
     (measured 2026-12-15, compiled DOP853 of one default hop) where it was never taken."""
-    if p[P_PLAN_DEGREE] == 3.0 and p[P_HOLD] == 0.0:
+    if p[P_PLAN_DEGREE] == 3.0 and p[P_HOLD] == 0.0 and p[P_WINDOW_START] == 0.0:
         return FLIGHT_CUBIC
     return FLIGHT
 
