@@ -3,7 +3,7 @@ large perturbations, ground steps, a speed schedule, basins; open loop against c
 
 Usage::
 
-    python benchmarks/sustained.py [--quick] [--json FILE] [--figure PNG]
+    python benchmarks/sustained.py [--quick] [--landing-window] [--json FILE] [--figure PNG]
 
 At the default gait, 0.5 m/s and 1.0 m/s (the gait library's), with the planned landing and the
 LQR feedback of ``slipgait hop --stabilize`` (``[control]`` defaults):
@@ -28,6 +28,9 @@ LQR feedback of ``slipgait hop --stabilize`` (``[control]`` defaults):
   the largest speed reached, the largest deviation.
 
 The README's "Sustained hopping" numbers come from this script (its JSON output).
+``--landing-window`` runs the same with :data:`LANDING_WINDOW`'s ``[control]`` options (the
+landing window, a 0.4 m/s landing, the nominal stance after a surprising touchdown) instead
+of the defaults (the speed schedule stays on the defaults).
 """
 
 from __future__ import annotations
@@ -55,6 +58,16 @@ from slipgait.jobs.hop import RAMP_RATE, feedback_for, parse_schedule, scheduled
 from slipgait.simulation.hop import Disturbances, simulate_hops_until_failure
 
 LABELS = ("theta1", "theta2", "theta3", "dtheta1", "dtheta2", "dtheta3")
+
+LANDING_WINDOW = {
+    "landing_window": 0.008,
+    "landing_speed": 0.4,
+    "surprise_time": 0.002,
+    "far_rho": 1e4,
+}
+"""``[control]`` options of the landing-window loop measured for blind steps (2026-12-15)."""
+CONTROL = ControlOptions()
+"""The loop's options (``--landing-window`` replaces them)."""
 
 
 CHECKS = (
@@ -146,7 +159,7 @@ def measure_clearance_gait(gait, clearance: float = 0.012) -> dict:
     """The +-5 mm steps on a gait of the default gait's speed with more swing clearance."""
     speed = float(gait.metrics["speed"])
     g = find_gait(request=GaitRequest(speed=speed, clearance=clearance))
-    loop, fb = feedback_for(g, ControlOptions())
+    loop, fb = feedback_for(g, CONTROL)
     return {
         "speed_m_s": float(g.metrics["speed"]),
         "clearance_required_m": clearance,
@@ -190,7 +203,7 @@ def measure_schedule(text: str = "0.2:20,1.0:40,0.2:20") -> dict:
 
 
 def measure_gait(label, gait, quick: bool) -> dict:
-    loop, fb = feedback_for(gait, ControlOptions())
+    loop, fb = feedback_for(gait, CONTROL)
     out = {
         "label": label,
         "speed_m_s": float(gait.metrics["speed"]) if gait.metrics else None,
@@ -245,7 +258,11 @@ def main() -> int:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--json", default=None)
     ap.add_argument("--figure", default=None)
+    ap.add_argument("--landing-window", action="store_true", help="the LANDING_WINDOW options")
     args = ap.parse_args()
+    global CONTROL
+    if args.landing_window:
+        CONTROL = ControlOptions(stabilize=True, **LANDING_WINDOW)
     gaits = [
         ("default gait", find_periodic_gait(default_config().problem)),
         ("0.5 m/s", find_gait(speed=0.5)),
@@ -290,6 +307,7 @@ def main() -> int:
         "date_utc": datetime.now(UTC).strftime("%Y-%m-%d %H:%M"),
         "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
         "quick": args.quick,
+        "control": {k: getattr(CONTROL, k) for k in LANDING_WINDOW},
         "gaits": results,
         "default_speed_more_clearance": clearance,
         "speed_schedule": schedule,

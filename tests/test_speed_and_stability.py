@@ -559,7 +559,7 @@ def test_a_blind_step_up_meets_the_slow_end_of_the_default_swing(default_loop):
 
 
 # ------------------------------------------------------------------ the landing window
-WINDOW = {"landing_window": 0.008, "landing_speed": 0.4, "surprise_time": 0.002}
+WINDOW = {"landing_window": 0.008, "landing_speed": 0.4, "surprise_time": 0.002, "far_rho": 10000.0}
 """The landing-window loop measured for blind steps (README "Sustained hopping")."""
 
 

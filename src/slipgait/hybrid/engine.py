@@ -634,7 +634,8 @@ class Engine(ABC):
         if best[0] > LANDING_FALLBACK_MISS:
             # no plan lands the foot as asked: fly the unadjusted plan, and let the foot land
             # where it meets the ground (the hop goes on; its impact is larger)
-            best, profile = (best[0], np.zeros(n)), problem.profile
+            # (and without a landing window: its descent aims at a landing not planned)
+            best, profile = (best[0], np.zeros(n)), replace(problem.profile, landing_window=0.0)
         tdq, offset = trial(best[1])
         return replace(
             problem,
