@@ -355,8 +355,8 @@ def _window_lifted(gait: PeriodicGait, x_star, base: dict) -> PeriodicGait:
         stance, _ = engine.stance(problem)
         y = stance.final_state
         planned = engine.planned_landing(problem, y[st.q], y[st.dq], 0.0)
-        if planned.profile == gait.problem.profile:
-            break
+        if planned.profile == gait.problem.profile or planned.profile.landing_window == 0.0:
+            break  # nothing lifted, or no plan landed as asked (the fallback has no window)
         gait = replace(gait, problem=replace(gait.problem, profile=planned.profile))
     return gait
 
