@@ -18,9 +18,11 @@ and without the hop-to-hop stabilizer, and prints one JSON object per run and a 
 of :class:`slipgait.control.hopper.HopperGains` (default: off, the paper's stance);
 ``--landing-clearance M`` with the planned landing ending M above the ground and a straight
 approach at the landing velocity from there (``HopperGains.landing_clearance``);
-``--straight-landing`` with the loop whose foot lands straight down after that approach
-(``run_closed_loop_job(straight_landing=True)``); ``--settle-landing`` with the planned
-landing that ends the foot's acceleration (``ClosedLoopSettings.settle_landing``);
+``--landing straight`` (the default; ``--straight-landing`` says the same) with the loop whose
+foot lands straight down after that approach (``run_closed_loop_job(straight_landing=True)``),
+``--landing planned`` with ``slipgait hop --stabilize``'s loop (the planned landing);
+``--settle-landing`` with the planned landing that ends the foot's acceleration
+(``ClosedLoopSettings.settle_landing``);
 ``--timestep`` sets MuJoCo's step (the control runs at every step).
 
 ``--contact`` chooses the contact of every run: MuJoCo's default (the headline), ``firm``
@@ -91,6 +93,21 @@ def _scenarios(
             ),
         ]
     return out
+
+
+def _mean(values) -> float | None:
+    return sum(values) / len(values) if values else None
+
+
+def _at_top(summary) -> dict | None:
+    """MuJoCo's speed (mean, min, max) over the hops whose gait is the run's fastest (a speed
+    schedule: the hops at its top speed)."""
+    gs, sp = summary["gait_speed_m_s"], summary["speed_m_s"]
+    if not gs:
+        return None
+    top = max(gs)
+    at = [v for g, v in zip(gs, sp, strict=True) if g >= top - 1e-9]
+    return {"gait_m_s": top, "hops": len(at), "mean": _mean(at), "min": min(at), "max": max(at)}
 
 
 def _sweep(kind: str, hops: int, root: Path) -> None:
@@ -185,12 +202,14 @@ def main() -> None:
         "approaches the ground straight at the landing velocity; 0: off)",
     )
     ap.add_argument(
-        "--straight-landing",
-        action="store_true",
-        help="the loop that lands the foot straight down after a straight approach "
-        "(run_closed_loop_job straight_landing; momentum gain and clearance then default to "
-        "1000 1/s and 0.2 mm)",
+        "--landing",
+        choices=("straight", "planned"),
+        default="straight",
+        help="straight (default): the loop that lands the foot straight down after a straight "
+        "approach (run_closed_loop_job straight_landing; momentum gain and clearance then "
+        "default to 1000 1/s and 0.2 mm); planned: slipgait hop --stabilize's loop",
     )
+    ap.add_argument("--straight-landing", action="store_true", help="--landing straight")
     ap.add_argument(
         "--contact",
         choices=("default", "firm", "stiff"),
@@ -242,7 +261,7 @@ def main() -> None:
                 stabilizer=stab,
                 figures=False,
                 animation=False,
-                straight_landing=args.straight_landing,
+                straight_landing=args.straight_landing or args.landing == "straight",
                 **kw,
             )
             fail = s["failure"]
@@ -254,6 +273,7 @@ def main() -> None:
                 "landing_clearance_m": s["controller_settings"]["landing_clearance_m"],
                 "momentum_gain_run_1_s": s["controller_settings"]["momentum_gain_1_s"],
                 "impact_model": s["controller_settings"]["impact_model"],
+                "landing": s["landing"],
                 "contact": s["settings"]["contact"]["preset"],
                 "control_rate_hz": s["control_rate_hz"],
                 "timestep_s": settings.timestep,
@@ -266,6 +286,8 @@ def main() -> None:
                 "ground_force_vs_slip_rms_relative": s["ground_force_vs_slip_rms_relative"],
                 "foot_slip_per_stance_max_m": s["foot_slip_per_stance_m"]["max"],
                 "touchdown_time_error_max_s": s["touchdown_time_error_stats_s"]["max"],
+                "speed_mean_m_s": _mean(s["speed_m_s"]),
+                "speed_at_top_m_s": _at_top(s),
                 "peak_abs_tau_knee_Nm": s["peak_abs_tau_knee_Nm"],
                 "peak_abs_tau_hip_Nm": s["peak_abs_tau_hip_Nm"],
                 "simulated_time_s": s["simulated_time_s"],
@@ -278,15 +300,17 @@ def main() -> None:
             print(json.dumps(row), flush=True)
     print(json.dumps({"machine": machine}))
     print()
-    cols = ("CoM RMS", "F RMS", "slip", "RTF")
+    cols = ("speed", "CoM RMS", "F RMS", "slip", "RTF")
     print(f"{'run':28s} {'hops':>9s}  {'then':22s} " + " ".join(f"{c:>9s}" for c in cols))
     for r in rows:
         com = r["stance_com_vs_slip_rms_m"]
         rel = r["ground_force_vs_slip_rms_relative"]
         slip = r["foot_slip_per_stance_max_m"]
+        speed = r["speed_mean_m_s"]
         print(
             f"{r['run']:28s} {r['hops_completed']:4d}/{r['hops_requested']:<4d}  "
             f"{(r['failure'] or 'no failure'):22s} "
+            f"{'' if speed is None else f'{speed:.3f}':>9s} "
             f"{'' if com is None else f'{com * 1e3:.3f} mm':>9s} "
             f"{'' if rel is None else f'{rel * 100:.2f} %':>9s} "
             f"{'' if slip is None else f'{slip * 1e3:.3f} mm':>9s} "

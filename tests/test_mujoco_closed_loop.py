@@ -287,8 +287,10 @@ def test_cli_closed_loop_without_stabilizer_falls_and_keeps_its_hops(tmp_path, c
     assert main([*argv, "--no-animation", "--out", str(out)]) == 0
     data = json.loads((out / "validation.json").read_text())
     assert data["controller"] == "closed-loop" and data["stabilizer"].startswith("off")
-    # the open loop falls within a few hops on MuJoCo (observed: slip-fall at hop 6)
+    # the open loop falls within a few hops on MuJoCo (observed 2026-12-15 with the default
+    # straight landing: a slip at hop 21; with the planned landing at hop 6)
     assert data["failure"] is not None and data["hops_completed"] < 40
+    assert data["landing"] == "straight"
     rows = list(csv.DictReader((out / "hops.csv").open()))
     assert len(rows) == data["hops_completed"] >= 2
     assert [int(r["hop"]) for r in rows] == list(range(len(rows)))
@@ -334,7 +336,8 @@ def test_cli_feed_forward_still_replays(tmp_path):
         (["--landing-clearance", "0.05"], "--landing-clearance"),
         (["--controller", "feed-forward", "--landing-clearance", "1e-4"], "--landing-clearance"),
         (["--controller", "feed-forward", "--straight-landing"], "--straight-landing"),
-        (["--straight-landing", "--speed-schedule", "0.2:3"], "--straight-landing"),
+        (["--straight-landing", "--landing", "planned"], "--straight-landing"),
+        (["--controller", "feed-forward", "--landing", "planned"], "--landing"),
         (["--hops", "0"], "--hops"),
     ],
 )
@@ -717,10 +720,9 @@ def test_straight_landing_in_mujoco_default_contact(tmp_path):
     from slipgait.jobs.validate import run_closed_loop_job
 
     s = run_closed_loop_job(
-        default_config(), tmp_path / "v", hops=5, figures=False, animation=False,
-        straight_landing=True,
-    )  # fmt: skip
-    assert s["hops_completed"] == 5 and s["failure"] is None
+        default_config(), tmp_path / "v", hops=5, figures=False, animation=False
+    )  # the default: straight_landing=None, with no feedback_design the straight landing
+    assert s["hops_completed"] == 5 and s["failure"] is None and s["landing"] == "straight"
     assert "leg_impact_feedback" in s["stabilizer"]
     cs = s["controller_settings"]
     assert cs["impact_model"] == "leg" and cs["landing_clearance_m"] == 2e-4
@@ -731,3 +733,72 @@ def test_straight_landing_in_mujoco_default_contact(tmp_path):
         assert float(r["foot_slip_m"]) < 1e-3
         assert float(r["force_error_rms_rel"]) <= 0.05
         assert float(r["com_vs_slip_rms_m"]) <= 1e-3
+
+
+def test_planned_landing_is_kept_as_an_option(tmp_path):
+    """straight_landing=False: slipgait hop --stabilize's loop (the planned landing, the
+    paper's stance: no momentum regulation, the plastic impact, no approach)."""
+    from slipgait.jobs.validate import run_closed_loop_job
+
+    s = run_closed_loop_job(
+        default_config(), tmp_path / "v", hops=1, figures=False, animation=False,
+        straight_landing=False,
+    )  # fmt: skip
+    assert s["landing"] == "planned" and "design_feedback" in s["stabilizer"]
+    cs = s["controller_settings"]
+    assert cs["impact_model"] == "plastic" and cs["landing_clearance_m"] == 0.0
+    assert cs["momentum_gain_1_s"] == 0.0
+
+
+# =============================================================================================
+# 8. The straight landing over a speed schedule
+# =============================================================================================
+
+
+def test_scheduled_feedback_schedules_the_given_design():
+    """jobs.hop.scheduled_feedback with the straight landing's designer: it is called once at
+    each grid speed (0.2, 0.25, 0.3 m/s: the schedule's SCHEDULE_STEP grid), and every hop's
+    feedback is that loop's (its inputs, its straight-down landing), interpolated between the
+    two grid loops around the hop's speed."""
+    from slipgait.analysis.stabilize import LEG_IMPACT_INPUTS, leg_impact_feedback
+    from slipgait.jobs.hop import SCHEDULE_STEP, scheduled_feedback
+
+    config = default_config()
+    calls = []
+
+    def design(g, control, previous=None):
+        calls.append(round(gait_metrics_of(g.problem)["speed"], 3))
+        return leg_impact_feedback(g, replace(control, landing_speed=0.07), 2e-4)
+
+    assert SCHEDULE_STEP == 0.05
+    at = scheduled_feedback(config, [(0.2, 2), (0.3, 5)], None, None, design=design)
+    assert sorted(calls) == pytest.approx([0.2, 0.25, 0.3], abs=2e-3)  # library gaits' speeds
+    fb = at(0)
+    assert fb.inputs == LEG_IMPACT_INPUTS
+    assert fb.base["landing_vx"] == 0.0 and fb.base["landing_vy"] == 0.07
+    # the ramp's hop at 0.225 m/s: halfway between the 0.2 and 0.25 m/s grid loops
+    speeds = at.speeds
+    assert speeds[:5] == pytest.approx([0.2, 0.2, 0.225, 0.25, 0.275])
+    mid = 0.5 * (at(0).nominal + at(3).nominal)
+    assert at(2).nominal == pytest.approx(mid, abs=1e-12)
+    assert np.max(np.abs(at(3).nominal - at(0).nominal)) > 1e-3  # two different loops
+
+
+def test_straight_landing_over_a_speed_schedule_in_mujoco(tmp_path):
+    """The job's default (straight) landing with --speed-schedule: the feedback gain-scheduled
+    over the straight loops of the library's gaits, every stance within the issue's bars
+    (observed 2026-12-15 over 0.2 -> 1.0 m/s: slip <= 0.78 mm, force RMS 4.1 %)."""
+    from slipgait.jobs.validate import run_closed_loop_job
+
+    s = run_closed_loop_job(
+        default_config(), tmp_path / "v", schedule=[(0.2, 3), (0.25, 3)], figures=False,
+        animation=False,
+    )  # fmt: skip
+    assert s["landing"] == "straight" and "leg_impact_feedback" in s["stabilizer"]
+    assert s["hops_requested"] == s["hops_completed"] == 6 and s["failure"] is None
+    rows = list(csv.DictReader((tmp_path / "v" / "hops.csv").open()))
+    speeds = [round(float(r["gait_speed_m_s"]), 3) for r in rows]
+    assert speeds == [0.2, 0.2, 0.2, 0.225, 0.25, 0.25]  # the ramp of slipgait hop's schedule
+    for r in rows:
+        assert float(r["foot_slip_m"]) < 1e-3
+        assert float(r["force_error_rms_rel"]) <= 0.05

@@ -27,6 +27,7 @@ _CLOSED_LOOP_ONLY = (
     "foot_motion",
     "landing_clearance",
     "straight_landing",
+    "landing",
     "settle_landing",
     "step_height",
     "tile_length",
@@ -168,13 +169,20 @@ def register(sub) -> None:
         "velocity until the contact is sensed (default 0: off, the plan's end is the touchdown)",
     )
     p.add_argument(
+        "--landing",
+        choices=("straight", "planned"),
+        help="closed loop: the hop-to-hop loop.  straight (default): the foot lands straight "
+        "down (no horizontal velocity: no slip on a soft contact) at 0.07 m/s after a straight "
+        "approach from 0.2 mm (--landing-clearance), the touchdown's impulse across the leg "
+        "taken back by the stance's angular momentum regulation (--momentum-gain, default then "
+        "1000); planned: the loop of slipgait hop --stabilize (the planned landing at "
+        "[control] landing_speed, the paper's stance)",
+    )
+    p.add_argument(
         "--straight-landing",
         action="store_true",
         default=None,
-        help="closed loop: the hop-to-hop loop whose foot lands straight down (no horizontal "
-        "velocity: no slip on a soft contact) at 0.07 m/s after a straight approach from 0.2 mm "
-        "(--landing-clearance), the touchdown's impulse across the leg taken back by the "
-        "stance's angular momentum regulation (--momentum-gain, default then 1000)",
+        help="closed loop: the same as --landing straight (the default)",
     )
     p.add_argument(
         "--settle-landing",
@@ -349,6 +357,13 @@ def _run_feed_forward(args) -> int:
     return 0
 
 
+def _landing(args) -> str:
+    """The closed loop's landing: --landing, or --straight-landing, default straight."""
+    if args.straight_landing and args.landing == "planned":
+        raise ConfigError("--straight-landing", "is --landing straight: drop one")
+    return args.landing or "straight"
+
+
 def _run_closed_loop(args) -> int:
     from slipgait.jobs.validate import parse_speed_schedule, run_closed_loop_job
 
@@ -359,8 +374,7 @@ def _run_closed_loop(args) -> int:
         )
     if args.speed is not None and args.gait is not None:
         raise ConfigError("--speed", "solves for a gait: drop --gait")
-    if schedule is not None and args.straight_landing:
-        raise ConfigError("--straight-landing", "one gait and its own loop: drop --speed-schedule")
+    _landing(args)
     settings, gains = closed_loop_settings(args)
     config = load_config(args.config, args.set)
     # the input files and the output path before the progress bar: a bad one is one line
@@ -386,7 +400,7 @@ def _run_closed_loop(args) -> int:
             figures=not args.no_figures,
             animation=not args.no_animation,
             progress=tick,
-            straight_landing=bool(args.straight_landing),
+            straight_landing=_landing(args) == "straight",
         )
     s = summary
     fail = s["failure"]
@@ -397,7 +411,7 @@ def _run_closed_loop(args) -> int:
     rel = s["ground_force_vs_slip_rms_relative"]
     print(
         f"MuJoCo closed loop ({s['settings']['contact']['preset']} contact, "
-        f"{s['control_rate_hz']:.4g} Hz, stabilizer {s['stabilizer']}): "
+        f"{s['control_rate_hz']:.4g} Hz, {s['landing']} landing, stabilizer {s['stabilizer']}): "
         f"{s['hops_completed']} of {s['hops_requested']} hops"
         + ("" if fail is None else f", then {fail['kind']} in hop {fail['hop']}: {fail['message']}")
     )

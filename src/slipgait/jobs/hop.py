@@ -150,9 +150,11 @@ def schedule_speeds(schedule: list[tuple[float, int]]) -> np.ndarray:
     return np.array(speeds)
 
 
-def scheduled_feedback(config, schedule, loop0, fb0):
+def scheduled_feedback(config, schedule, loop0, fb0, design=feedback_for):
     """Hop -> feedback of the gait at the nearest grid speed (gain scheduling over the gait
-    library: find_gait, the planned-landing loop and its design at each grid speed)."""
+    library: find_gait, the planned-landing loop and its design at each grid speed).
+    ``design(gait, control, previous) -> (loop, feedback)`` designs each grid gait's loop
+    (default :func:`feedback_for`; ``previous`` the loop of the grid speed before)."""
     from slipgait.analysis.library import find_gait
 
     speeds = schedule_speeds(schedule)
@@ -162,7 +164,7 @@ def scheduled_feedback(config, schedule, loop0, fb0):
     previous = None
     for v in sorted(grid, key=lambda v: abs(v - schedule[0][0])):  # outward: a continuous branch
         gait = find_gait(base=config.problem, request=replace(config.request, speed=float(v)))
-        previous, table[float(v)] = feedback_for(gait, config.control, previous)
+        previous, table[float(v)] = design(gait, config.control, previous)
     keys = np.array(sorted(table))
 
     def at(k: int):

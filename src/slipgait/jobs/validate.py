@@ -4,11 +4,12 @@ Two controllers (``--controller``):
 
 * ``closed-loop`` (default): :class:`~slipgait.control.hopper.HoppingController` runs on
   MuJoCo's state (:func:`slipgait.validation.closed_loop.run_closed_loop`), with the hop-to-hop
-  feedback of each gait (``design_feedback`` of :mod:`slipgait.analysis.stabilize`, when that
-  module exists; ``stabilizer=False`` runs the same without it).  Gaits: the default periodic
-  gait, a gait at a requested speed (``find_gait``), a gait file, or a speed schedule, ramped
-  and gain-scheduled as ``slipgait hop --speed-schedule`` does.  ``hops.csv`` is streamed
-  into the output's temporary folder hop by hop.
+  feedback of each gait (by default the straight landing's loop,
+  ``leg_impact_feedback`` of :mod:`slipgait.analysis.stabilize`; ``straight_landing=False``:
+  the planned landing's, ``design_feedback``; ``stabilizer=False`` runs the same without it).
+  Gaits: the default periodic gait, a gait at a requested speed (``find_gait``), a gait file,
+  or a speed schedule, ramped and gain-scheduled as ``slipgait hop --speed-schedule`` does.
+  ``hops.csv`` is streamed into the output's temporary folder hop by hop.
 * ``feed-forward``: the torque tape of our own simulation replayed
   (:func:`slipgait.validation.mujoco_replay.validate_in_mujoco`).
 """
@@ -121,13 +122,15 @@ class _Cached:
         return self.cache[k]
 
 
-def _scheduled(config: Config, schedule, design, hops_out: list):
+def _scheduled(config: Config, schedule, design, hops_out: list, loop_design=None):
     """Hop -> NominalGait over a speed schedule, as ``slipgait hop --speed-schedule`` runs it:
     every hop's nominal speed ramps from one segment to the next at the hop job's rate
     (:data:`slipgait.jobs.hop.RAMP_RATE` m/s per hop); with the stabilizer the feedback is
     gain-scheduled over the library's gaits every :data:`slipgait.jobs.hop.SCHEDULE_STEP`
     (the hop job's schedule: nominal state, target, inputs and profile interpolated), without
-    it each hop follows the library gait nearest its speed on that grid."""
+    it each hop follows the library gait nearest its speed on that grid.  ``loop_design``:
+    the grid gaits' designer given to ``scheduled_feedback`` (default: its own,
+    :func:`slipgait.jobs.hop.feedback_for`)."""
     from slipgait.analysis.library import find_gait
     from slipgait.control.hopper import NominalGait
     from slipgait.jobs.hop import SCHEDULE_STEP, schedule_speeds, scheduled_feedback
@@ -136,7 +139,8 @@ def _scheduled(config: Config, schedule, design, hops_out: list):
     hops_out.append(len(speeds))
     kpm = config.problem.stiffness_per_mass
     if design is not None:
-        at = scheduled_feedback(config, list(schedule), None, None)
+        extra = {} if loop_design is None else {"design": loop_design}
+        at = scheduled_feedback(config, list(schedule), None, None, **extra)
 
         def build(k):
             fb = at(k)
@@ -266,8 +270,10 @@ def _speed_of(gait) -> float:
 
 
 def _straight_landing(config: Config, gains, stabilizer: bool):
-    """The controller's gains, the feedback designer, its description and the loop's speed
-    (gait -> m/s) of ``straight_landing`` (:func:`run_closed_loop_job`)."""
+    """The controller's gains, the loop designer ``(gait, control, previous) -> (loop,
+    feedback)`` (None without the stabilizer; the signature of
+    :func:`slipgait.jobs.hop.feedback_for`, so that :func:`slipgait.jobs.hop.scheduled_feedback`
+    schedules it) and its description, of ``straight_landing`` (:func:`run_closed_loop_job`)."""
     from slipgait.control.hopper import HopperGains
 
     gains = HopperGains() if gains is None else gains
@@ -278,24 +284,19 @@ def _straight_landing(config: Config, gains, stabilizer: bool):
     clearance = gains.landing_clearance or STRAIGHT_LANDING_CLEARANCE
     gains = replace(gains, impact_model="leg", landing_clearance=clearance, **over)
     if not stabilizer:
-        return gains, None, "off (--no-stabilizer)", None
-    from slipgait.analysis.stabilize import leg_impact_feedback, loop_hop_speed
+        return gains, None, "off (--no-stabilizer)"
+    from slipgait.analysis.stabilize import leg_impact_feedback
 
-    control = replace(config.control, landing_speed=STRAIGHT_LANDING_SPEED)
-    loops: dict = {}
-
-    def design(gait):
-        loops[id(gait)] = loop, fb = leg_impact_feedback(gait, control, clearance)
-        return fb
-
-    def speed(gait):
-        return loop_hop_speed(loops[id(gait)][0])
+    def loop_design(gait, control, previous=None):
+        # each gait's own fixed point (solved from its touchdown state: ``previous`` unused)
+        control = replace(control, landing_speed=STRAIGHT_LANDING_SPEED)
+        return leg_impact_feedback(gait, control, clearance)
 
     source = (
-        f"slipgait.analysis.stabilize.leg_impact_feedback ({control.method}, straight-down "
-        f"landing at {STRAIGHT_LANDING_SPEED:g} m/s from {clearance * 1e3:g} mm)"
+        f"slipgait.analysis.stabilize.leg_impact_feedback ({config.control.method}, "
+        f"straight-down landing at {STRAIGHT_LANDING_SPEED:g} m/s from {clearance * 1e3:g} mm)"
     )
-    return gains, design, source, speed
+    return gains, loop_design, source
 
 
 # ============================================================================ closed loop
@@ -314,19 +315,22 @@ def run_closed_loop_job(
     animation: bool = True,
     progress: Callable[[int, int], None] | None = None,
     command: str = "validate",
-    straight_landing: bool = False,
+    straight_landing: bool | None = None,
 ) -> dict:
     """Run the closed-loop controller in MuJoCo and write ``out_dir`` (module docstring).
 
     ``hops`` (default 10) or ``schedule`` ([(speed, hops), ...]) say how long; ``speed`` or
     ``gait_path`` choose the gait (default: the periodic gait nearest the configured touchdown
     state).  ``feedback_design(gait) -> HopFeedback`` replaces the stabilization module's
-    ``design_feedback``.  ``straight_landing``: the loop whose foot lands straight down after
+    ``design_feedback`` (with the planned landing).  ``straight_landing`` (default: True unless
+    ``feedback_design`` is given; False: the planned landing at ``[control]``'s speed, the loop
+    of ``slipgait hop --stabilize``): the loop whose foot lands straight down after
     a straight approach (:func:`slipgait.analysis.stabilize.leg_impact_feedback` at
     :data:`STRAIGHT_LANDING_SPEED` from ``gains.landing_clearance`` or
     :data:`STRAIGHT_LANDING_CLEARANCE`; the controller with ``impact_model="leg"`` and
-    :data:`STRAIGHT_LANDING_GAINS` where ``gains`` leaves them at their defaults).  Returns the
-    summary (validation.json).
+    :data:`STRAIGHT_LANDING_GAINS` where ``gains`` leaves them at their defaults; with a
+    ``schedule`` that loop gain-scheduled over the library's gaits).  Returns the summary
+    (validation.json).
     """
     from slipgait.validation.closed_loop import (
         HOP_COLUMNS,
@@ -345,19 +349,31 @@ def run_closed_loop_job(
     if speed is not None and gait_path is not None:
         raise ConfigError("--speed", "solves for a gait: drop --gait")
     settings = ClosedLoopSettings() if settings is None else settings
-    loop_speed = None
+    loop_speed = loop_design = None
+    if straight_landing is None:
+        straight_landing = feedback_design is None
     if straight_landing:
-        if schedule is not None or feedback_design is not None:
-            raise ConfigError(
-                "--straight-landing", "one gait and its own loop: drop --speed-schedule"
-            )
-        gains, design, source, loop_speed = _straight_landing(config, gains, stabilizer)
+        if feedback_design is not None:
+            raise ConfigError("feedback_design", "the straight landing designs its own loop")
+        gains, loop_design, source = _straight_landing(config, gains, stabilizer)
+        design = None
+        if loop_design is not None:
+            from slipgait.analysis.stabilize import loop_hop_speed
+
+            loops: dict = {}
+
+            def design(gait):
+                loops[id(gait)] = loop, fb = loop_design(gait, config.control)
+                return fb
+
+            def loop_speed(gait):
+                return loop_hop_speed(loops[id(gait)][0])
     else:
         design, source = _design(stabilizer, feedback_design, config)
     t_gait0 = time.perf_counter()
     if schedule is not None:
         count: list = []
-        sched, speeds = _scheduled(config, schedule, design, count)
+        sched, speeds = _scheduled(config, schedule, design, count, loop_design)
         hops = count[0]
         records = [
             {"schedule": [list(item) for item in schedule], "hop_speeds_m_s": speeds.tolist()}
@@ -388,6 +404,7 @@ def run_closed_loop_job(
             )  # fmt: skip
         summary = closed_loop_summary(run, records, source, hops)
         summary["gait_solve_and_design_wall_time_s"] = t_gait
+        summary["landing"] = "straight" if straight_landing else "planned"
         summary["gait_source"] = (
             {"file": gait_path}
             if gait_path
