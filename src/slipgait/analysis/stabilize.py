@@ -498,6 +498,8 @@ def controlled_leg_impact(
     landing: float,
     hold_time: float = DEFAULT_HOLD_TIME,
     approach: float = 0.0,
+    seed: ControlledGait | None = None,
+    preload_guess: float = 0.0,
 ) -> ControlledGait:
     """The loop around ``gait`` whose foot lands straight down at ``landing`` m/s (horizontal
     landing velocity 0) and whose stance regulates the angular momentum: the hop ends with
@@ -514,6 +516,13 @@ def controlled_leg_impact(
     ``approach`` (m): the plan ends that high above the ground and the foot moves on straight
     at its landing velocity to it (:attr:`ControlledGait.approach`; the controller's
     ``HopperGains.landing_clearance``).
+    ``seed``: the loop of a neighbouring gait, whose touchdown state and preload start the
+    solve (a schedule's continuation: solved from the gait's own touchdown state, the fixed
+    point jumps to another branch between 0.55 and 0.6 m/s and back at 0.75, measured
+    2026-12-15: the preload -0.013 instead of +0.015, the torso 0.2 rad less inclined).
+    ``preload_guess``: without a seed, the solve starts from the gait's touchdown state and
+    this rest-length preload (0.01-0.015 keeps 0.6-0.7 m/s on the branch of the other speeds,
+    0 does not; the same fixed point at 0.2, 0.5, 0.75 and 1.0 m/s and the default gait).
     Raises GaitSolveFailure where the fixed point is not found or the foot scuffs."""
     if not (np.isfinite(landing) and 0.0 < landing <= 1.0):
         raise ConfigError("control.landing_speed", f"must lie in (0, 1] m/s, got {landing}")
@@ -545,7 +554,12 @@ def controlled_leg_impact(
             raise SimulationFailure("invalid_input", "solver", 0.0, str(exc)) from None
         return np.concatenate((x_next - z[: 2 * n], [speed - speed0, 10.0 * (apex - apex0)]))
 
-    raw = solve_equations(fixed_point, np.append(x_star, 0.0), max_iterations=60, size=2 * n + 2)
+    z0 = (
+        np.append(x_star, float(preload_guess))
+        if seed is None
+        else np.append(np.asarray(seed.nominal, float), float(seed.base["rest_length"]))
+    )
+    raw = solve_equations(fixed_point, z0, max_iterations=60, size=2 * n + 2)
     err = float(np.linalg.norm(fixed_point(raw.x)))
     if err > 1e-9:
         raise GaitSolveFailure(
@@ -563,13 +577,21 @@ def controlled_leg_impact(
 
 
 def leg_impact_feedback(
-    gait: PeriodicGait, control: ControlOptions | None = None, approach: float = 0.0
+    gait: PeriodicGait,
+    control: ControlOptions | None = None,
+    approach: float = 0.0,
+    seed: ControlledGait | None = None,
+    preload_guess: float = 0.0,
 ) -> tuple[ControlledGait, HopFeedback]:
     """The loop of :func:`controlled_leg_impact` at ``control.landing_speed`` (with the straight
-    approach from ``approach`` m) and its feedback (:func:`design_feedback` on
-    :data:`LEG_IMPACT_INPUTS`, ``control``'s method and weights)."""
+    approach from ``approach`` m; ``seed`` a neighbouring gait's loop to start from, else
+    ``preload_guess``) and its
+    feedback (:func:`design_feedback` on :data:`LEG_IMPACT_INPUTS`, ``control``'s method and
+    weights)."""
     control = control if control is not None else ControlOptions()
-    loop = controlled_leg_impact(gait, control.landing_speed, control.hold_time, approach)
+    loop = controlled_leg_impact(
+        gait, control.landing_speed, control.hold_time, approach, seed, preload_guess
+    )
     fb = design_feedback(
         loop, control.method, LEG_IMPACT_INPUTS, rho=control.rho, far_rho=control.far_rho
     )

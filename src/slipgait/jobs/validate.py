@@ -41,6 +41,7 @@ __all__ = [
     "STRAIGHT_LANDING_SPEED",
     "STRAIGHT_LANDING_CLEARANCE",
     "STRAIGHT_LANDING_GAINS",
+    "STRAIGHT_LANDING_PRELOAD_GUESS",
 ]
 
 STRAIGHT_LANDING_SPEED = 0.07
@@ -51,6 +52,12 @@ STRAIGHT_LANDING_CLEARANCE = 2e-4
 """m: the straight landing's approach starts this high above the ground (at 0.07 m/s: ~3 ms).
 Measured as above at 0.5 m/s and a 0.1 m/s landing: 0.1 mm let the foot arrive at -0.04 +-
 0.04 m/s horizontally (slip up to 1.1 mm), 0.2 mm 0.37 mm, 0.3 mm 0.39 mm."""
+STRAIGHT_LANDING_PRELOAD_GUESS = 0.015
+"""The rest-length preload from which the straight loop's fixed point is solved (where no
+neighbouring loop seeds it; ``leg_impact_feedback(preload_guess=...)``).  Measured 2026-12-15:
+from 0 the solve finds another branch at 0.6-0.7 m/s (preload -0.013, force within 7.5 % of
+the SLIP's on MuJoCo's default contact, 40 hops), from 0.015 the branch of the other speeds
+(+0.015, 3.7 % at 0.6 m/s)."""
 STRAIGHT_LANDING_GAINS = {"momentum_gain": 1000.0, "approach_gain": 1000.0}
 """The controller's gains the straight landing needs where they are not given: the stance's
 angular momentum regulation (1/s; it takes the touchdown's impulse across the leg back) and
@@ -288,9 +295,12 @@ def _straight_landing(config: Config, gains, stabilizer: bool):
     from slipgait.analysis.stabilize import leg_impact_feedback
 
     def loop_design(gait, control, previous=None):
-        # each gait's own fixed point (solved from its touchdown state: ``previous`` unused)
+        # a schedule's grid gaits: solved from the previous grid loop (one branch of fixed
+        # points; leg_impact_feedback's seed)
         control = replace(control, landing_speed=STRAIGHT_LANDING_SPEED)
-        return leg_impact_feedback(gait, control, clearance)
+        return leg_impact_feedback(
+            gait, control, clearance, seed=previous, preload_guess=STRAIGHT_LANDING_PRELOAD_GUESS
+        )
 
     source = (
         f"slipgait.analysis.stabilize.leg_impact_feedback ({config.control.method}, "
