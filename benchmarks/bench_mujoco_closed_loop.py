@@ -10,9 +10,10 @@ and without the hop-to-hop stabilizer, and prints one JSON object per run and a 
 * ``default``: the periodic gait nearest the configured touchdown state (0.109 m/s);
 * ``v0.5``, ``v1.0``: the library gaits at 0.5 and 1.0 m/s (``find_gait``);
 * with ``--extended`` also the speed schedule 0.2 -> 1.0 -> 0.2 m/s (a quarter, half and a
-  quarter of the hops), and at the default gait: the +-5 mm terrain, friction 0.3, a torque
-  limit of 1.2 N m, sensor noise (1e-3 rad, 1e-2 rad/s), a 1 kHz control rate (zero-order
-  hold) with a 1-step delay.
+  quarter of the hops, or ``--schedule``; ``--ramp-rate`` ramps it slower or faster than
+  ``slipgait hop``'s 0.025 m/s per hop), and at the default gait: the +-5 mm terrain,
+  friction 0.3, a torque limit of 1.2 N m, sensor noise (1e-3 rad, 1e-2 rad/s), a 1 kHz
+  control rate (zero-order hold) with a 1-step delay.
 
 ``--momentum-gain K`` and ``--foot-motion frame`` run every scenario with those stance options
 of :class:`slipgait.control.hopper.HopperGains` (default: off, the paper's stance);
@@ -57,7 +58,12 @@ from pathlib import Path
 
 
 def _scenarios(
-    extended: bool, hops: int, contact: str, timestep: float | None = None, settle: bool = False
+    extended: bool,
+    hops: int,
+    contact: str,
+    timestep: float | None = None,
+    settle: bool = False,
+    schedule: str | None = None,
 ):
     from slipgait.validation.closed_loop import ClosedLoopSettings
     from slipgait.validation.mjcf import CONTACT_PRESETS, Terrain
@@ -77,7 +83,7 @@ def _scenarios(
         k = max(hops // 4, 3)
         every = 2 if contact != "stiff" else 20  # 1 kHz
         out += [
-            ("schedule", {"schedule": [(0.2, k), (1.0, 2 * k), (0.2, k)]}, base),
+            ("schedule", {"schedule": _schedule(schedule, k)}, base),
             ("terrain5mm", {"hops": hops}, replace(base, terrain=Terrain(step_height=0.005))),
             (
                 "friction0.3",
@@ -93,6 +99,16 @@ def _scenarios(
             ),
         ]
     return out
+
+
+def _schedule(text: str | None, k: int) -> list[tuple[float, int]]:
+    """``--schedule`` (as ``--speed-schedule`` reads it) or 0.2 -> 1.0 -> 0.2 m/s over k, 2 k
+    and k hops."""
+    if text is None:
+        return [(0.2, k), (1.0, 2 * k), (0.2, k)]
+    from slipgait.jobs.validate import parse_speed_schedule
+
+    return parse_speed_schedule(text)
 
 
 def _mean(values) -> float | None:
@@ -211,6 +227,18 @@ def main() -> None:
     )
     ap.add_argument("--straight-landing", action="store_true", help="--landing straight")
     ap.add_argument(
+        "--schedule",
+        help="the schedule scenario's speeds, as --speed-schedule (default: 0.2 -> 1.0 -> 0.2 "
+        "m/s over a quarter, half and a quarter of --hops)",
+    )
+    ap.add_argument(
+        "--ramp-rate",
+        type=float,
+        help="m/s per hop: a speed schedule ramps at this rate instead of slipgait hop's "
+        "(slipgait.jobs.hop.RAMP_RATE, 0.025, set for this process: a measurement of what the "
+        "rate costs; validate has no option for it)",
+    )
+    ap.add_argument(
         "--contact",
         choices=("default", "firm", "stiff"),
         default="default",
@@ -242,8 +270,15 @@ def main() -> None:
         "load_average": os.getloadavg(),
     }
     rows = []
+    if args.ramp_rate is not None:
+        import slipgait.jobs.hop as hop_job
+
+        if not 0 < args.ramp_rate <= 1:
+            ap.error("--ramp-rate: expected a rate in (0, 1] m/s per hop")
+        hop_job.RAMP_RATE = args.ramp_rate  # schedule_speeds reads the module's constant
+    machine["ramp_rate_m_s_per_hop"] = args.ramp_rate
     scenarios = _scenarios(
-        args.extended, args.hops, args.contact, args.timestep, args.settle_landing
+        args.extended, args.hops, args.contact, args.timestep, args.settle_landing, args.schedule
     )
     for name, kw, settings in scenarios:
         if only is not None and name not in only:

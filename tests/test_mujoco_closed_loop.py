@@ -802,3 +802,33 @@ def test_straight_landing_over_a_speed_schedule_in_mujoco(tmp_path):
     for r in rows:
         assert float(r["foot_slip_m"]) < 1e-3
         assert float(r["force_error_rms_rel"]) <= 0.05
+
+
+def test_straight_loop_preload_guess_and_seed_pick_the_continuous_branch():
+    """At 0.6 m/s the straight loop's fixed point solved from a zero preload is another branch
+    (preload < 0; observed -0.013 where 0.55 and 0.75 m/s have +0.015 and +0.016); the job's
+    preload guess and a neighbouring loop's seed both give the branch of the other speeds, and
+    at 0.55 m/s (one branch only) the guess changes nothing beyond the solver's tolerance."""
+    from slipgait.analysis.library import find_gait
+    from slipgait.analysis.stabilize import controlled_leg_impact
+    from slipgait.jobs.validate import STRAIGHT_LANDING_PRELOAD_GUESS as guess
+
+    config = default_config()
+
+    def gait_at(v):
+        return find_gait(base=config.problem, request=replace(config.request, speed=v))
+
+    g55, g60 = gait_at(0.55), gait_at(0.6)
+    hold = config.control.hold_time
+    plain = controlled_leg_impact(g60, 0.07, hold, 2e-4)
+    guessed = controlled_leg_impact(g60, 0.07, hold, 2e-4, preload_guess=guess)
+    l55 = controlled_leg_impact(g55, 0.07, hold, 2e-4)
+    seeded = controlled_leg_impact(g60, 0.07, hold, 2e-4, seed=l55)
+    assert plain.base["rest_length"] < 0.0
+    assert 0.01 < guessed.base["rest_length"] < 0.02
+    assert seeded.nominal == pytest.approx(guessed.nominal, abs=1e-8)
+    # the continuous branch: the 0.6 m/s loop near the 0.55 m/s one, the other far from it
+    assert np.max(np.abs(guessed.nominal - l55.nominal)) < 0.7
+    assert np.max(np.abs(plain.nominal - l55.nominal)) > 1.5
+    l55g = controlled_leg_impact(g55, 0.07, hold, 2e-4, preload_guess=guess)
+    assert l55g.nominal == pytest.approx(l55.nominal, abs=1e-8)
