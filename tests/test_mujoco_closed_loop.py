@@ -787,7 +787,9 @@ def test_scheduled_feedback_schedules_the_given_design():
 def test_straight_landing_over_a_speed_schedule_in_mujoco(tmp_path):
     """The job's default (straight) landing with --speed-schedule: the feedback gain-scheduled
     over the straight loops of the library's gaits, every stance within the issue's bars
-    (observed 2026-12-15 over 0.2 -> 1.0 m/s: slip <= 0.78 mm, force RMS 4.1 %)."""
+    (observed 2026-12-15 over 0.2 -> 1.0 -> 0.2 m/s, 50/100/50 hops ramped at 0.015 m/s per
+    hop: 200 of 200, slip <= 0.59 mm, force RMS 3.6 %; at the hop job's 0.025 it falls at
+    hop 72)."""
     from slipgait.jobs.validate import run_closed_loop_job
 
     s = run_closed_loop_job(
