@@ -10,17 +10,20 @@ and without the hop-to-hop stabilizer, and prints one JSON object per run and a 
 * ``default``: the periodic gait nearest the configured touchdown state (0.109 m/s);
 * ``v0.5``, ``v1.0``: the library gaits at 0.5 and 1.0 m/s (``find_gait``);
 * with ``--extended`` also the speed schedule 0.2 -> 1.0 -> 0.2 m/s (a quarter, half and a
-  quarter of the hops), and at the default gait: the +-5 mm terrain, friction 0.3, a torque
-  limit of 1.2 N m, sensor noise (1e-3 rad, 1e-2 rad/s), a 1 kHz control rate (zero-order
-  hold) with a 1-step delay.
+  quarter of the hops, or ``--schedule``; ``--ramp-rate`` ramps it slower or faster than
+  ``slipgait hop``'s 0.025 m/s per hop), and at the default gait: the +-5 mm terrain,
+  friction 0.3, a torque limit of 1.2 N m, sensor noise (1e-3 rad, 1e-2 rad/s), a 1 kHz
+  control rate (zero-order hold) with a 1-step delay.
 
 ``--momentum-gain K`` and ``--foot-motion frame`` run every scenario with those stance options
 of :class:`slipgait.control.hopper.HopperGains` (default: off, the paper's stance);
 ``--landing-clearance M`` with the planned landing ending M above the ground and a straight
 approach at the landing velocity from there (``HopperGains.landing_clearance``);
-``--straight-landing`` with the loop whose foot lands straight down after that approach
-(``run_closed_loop_job(straight_landing=True)``); ``--settle-landing`` with the planned
-landing that ends the foot's acceleration (``ClosedLoopSettings.settle_landing``);
+``--landing straight`` (the default; ``--straight-landing`` says the same) with the loop whose
+foot lands straight down after that approach (``run_closed_loop_job(straight_landing=True)``),
+``--landing planned`` with ``slipgait hop --stabilize``'s loop (the planned landing);
+``--settle-landing`` with the planned landing that ends the foot's acceleration
+(``ClosedLoopSettings.settle_landing``);
 ``--timestep`` sets MuJoCo's step (the control runs at every step).
 
 ``--contact`` chooses the contact of every run: MuJoCo's default (the headline), ``firm``
@@ -55,7 +58,12 @@ from pathlib import Path
 
 
 def _scenarios(
-    extended: bool, hops: int, contact: str, timestep: float | None = None, settle: bool = False
+    extended: bool,
+    hops: int,
+    contact: str,
+    timestep: float | None = None,
+    settle: bool = False,
+    schedule: str | None = None,
 ):
     from slipgait.validation.closed_loop import ClosedLoopSettings
     from slipgait.validation.mjcf import CONTACT_PRESETS, Terrain
@@ -75,7 +83,7 @@ def _scenarios(
         k = max(hops // 4, 3)
         every = 2 if contact != "stiff" else 20  # 1 kHz
         out += [
-            ("schedule", {"schedule": [(0.2, k), (1.0, 2 * k), (0.2, k)]}, base),
+            ("schedule", {"schedule": _schedule(schedule, k)}, base),
             ("terrain5mm", {"hops": hops}, replace(base, terrain=Terrain(step_height=0.005))),
             (
                 "friction0.3",
@@ -91,6 +99,31 @@ def _scenarios(
             ),
         ]
     return out
+
+
+def _schedule(text: str | None, k: int) -> list[tuple[float, int]]:
+    """``--schedule`` (as ``--speed-schedule`` reads it) or 0.2 -> 1.0 -> 0.2 m/s over k, 2 k
+    and k hops."""
+    if text is None:
+        return [(0.2, k), (1.0, 2 * k), (0.2, k)]
+    from slipgait.jobs.validate import parse_speed_schedule
+
+    return parse_speed_schedule(text)
+
+
+def _mean(values) -> float | None:
+    return sum(values) / len(values) if values else None
+
+
+def _at_top(summary) -> dict | None:
+    """MuJoCo's speed (mean, min, max) over the hops whose gait is the run's fastest (a speed
+    schedule: the hops at its top speed)."""
+    gs, sp = summary["gait_speed_m_s"], summary["speed_m_s"]
+    if not gs:
+        return None
+    top = max(gs)
+    at = [v for g, v in zip(gs, sp, strict=True) if g >= top - 1e-9]
+    return {"gait_m_s": top, "hops": len(at), "mean": _mean(at), "min": min(at), "max": max(at)}
 
 
 def _sweep(kind: str, hops: int, root: Path) -> None:
@@ -185,11 +218,25 @@ def main() -> None:
         "approaches the ground straight at the landing velocity; 0: off)",
     )
     ap.add_argument(
-        "--straight-landing",
-        action="store_true",
-        help="the loop that lands the foot straight down after a straight approach "
-        "(run_closed_loop_job straight_landing; momentum gain and clearance then default to "
-        "1000 1/s and 0.2 mm)",
+        "--landing",
+        choices=("straight", "planned"),
+        default="straight",
+        help="straight (default): the loop that lands the foot straight down after a straight "
+        "approach (run_closed_loop_job straight_landing; momentum gain and clearance then "
+        "default to 1000 1/s and 0.2 mm); planned: slipgait hop --stabilize's loop",
+    )
+    ap.add_argument("--straight-landing", action="store_true", help="--landing straight")
+    ap.add_argument(
+        "--schedule",
+        help="the schedule scenario's speeds, as --speed-schedule (default: 0.2 -> 1.0 -> 0.2 "
+        "m/s over a quarter, half and a quarter of --hops)",
+    )
+    ap.add_argument(
+        "--ramp-rate",
+        type=float,
+        help="m/s per hop: a speed schedule ramps at this rate instead of slipgait hop's "
+        "(slipgait.jobs.hop.RAMP_RATE, 0.025, set for this process: a measurement of what the "
+        "rate costs; validate has no option for it)",
     )
     ap.add_argument(
         "--contact",
@@ -223,8 +270,15 @@ def main() -> None:
         "load_average": os.getloadavg(),
     }
     rows = []
+    if args.ramp_rate is not None:
+        import slipgait.jobs.hop as hop_job
+
+        if not 0 < args.ramp_rate <= 1:
+            ap.error("--ramp-rate: expected a rate in (0, 1] m/s per hop")
+        hop_job.RAMP_RATE = args.ramp_rate  # schedule_speeds reads the module's constant
+    machine["ramp_rate_m_s_per_hop"] = args.ramp_rate
     scenarios = _scenarios(
-        args.extended, args.hops, args.contact, args.timestep, args.settle_landing
+        args.extended, args.hops, args.contact, args.timestep, args.settle_landing, args.schedule
     )
     for name, kw, settings in scenarios:
         if only is not None and name not in only:
@@ -242,7 +296,7 @@ def main() -> None:
                 stabilizer=stab,
                 figures=False,
                 animation=False,
-                straight_landing=args.straight_landing,
+                straight_landing=args.straight_landing or args.landing == "straight",
                 **kw,
             )
             fail = s["failure"]
@@ -254,6 +308,7 @@ def main() -> None:
                 "landing_clearance_m": s["controller_settings"]["landing_clearance_m"],
                 "momentum_gain_run_1_s": s["controller_settings"]["momentum_gain_1_s"],
                 "impact_model": s["controller_settings"]["impact_model"],
+                "landing": s["landing"],
                 "contact": s["settings"]["contact"]["preset"],
                 "control_rate_hz": s["control_rate_hz"],
                 "timestep_s": settings.timestep,
@@ -266,6 +321,8 @@ def main() -> None:
                 "ground_force_vs_slip_rms_relative": s["ground_force_vs_slip_rms_relative"],
                 "foot_slip_per_stance_max_m": s["foot_slip_per_stance_m"]["max"],
                 "touchdown_time_error_max_s": s["touchdown_time_error_stats_s"]["max"],
+                "speed_mean_m_s": _mean(s["speed_m_s"]),
+                "speed_at_top_m_s": _at_top(s),
                 "peak_abs_tau_knee_Nm": s["peak_abs_tau_knee_Nm"],
                 "peak_abs_tau_hip_Nm": s["peak_abs_tau_hip_Nm"],
                 "simulated_time_s": s["simulated_time_s"],
@@ -278,15 +335,17 @@ def main() -> None:
             print(json.dumps(row), flush=True)
     print(json.dumps({"machine": machine}))
     print()
-    cols = ("CoM RMS", "F RMS", "slip", "RTF")
+    cols = ("speed", "CoM RMS", "F RMS", "slip", "RTF")
     print(f"{'run':28s} {'hops':>9s}  {'then':22s} " + " ".join(f"{c:>9s}" for c in cols))
     for r in rows:
         com = r["stance_com_vs_slip_rms_m"]
         rel = r["ground_force_vs_slip_rms_relative"]
         slip = r["foot_slip_per_stance_max_m"]
+        speed = r["speed_mean_m_s"]
         print(
             f"{r['run']:28s} {r['hops_completed']:4d}/{r['hops_requested']:<4d}  "
             f"{(r['failure'] or 'no failure'):22s} "
+            f"{'' if speed is None else f'{speed:.3f}':>9s} "
             f"{'' if com is None else f'{com * 1e3:.3f} mm':>9s} "
             f"{'' if rel is None else f'{rel * 100:.2f} %':>9s} "
             f"{'' if slip is None else f'{slip * 1e3:.3f} mm':>9s} "
