@@ -234,9 +234,8 @@ def main() -> None:
     ap.add_argument(
         "--ramp-rate",
         type=float,
-        help="m/s per hop: a speed schedule ramps at this rate instead of slipgait hop's "
-        "(slipgait.jobs.hop.RAMP_RATE, 0.025, set for this process: a measurement of what the "
-        "rate costs; validate has no option for it)",
+        help="m/s per hop: the speed schedule ramps at this rate instead of slipgait hop's "
+        "0.025 (validate --ramp-rate)",
     )
     ap.add_argument(
         "--contact",
@@ -270,12 +269,8 @@ def main() -> None:
         "load_average": os.getloadavg(),
     }
     rows = []
-    if args.ramp_rate is not None:
-        import slipgait.jobs.hop as hop_job
-
-        if not 0 < args.ramp_rate <= 1:
-            ap.error("--ramp-rate: expected a rate in (0, 1] m/s per hop")
-        hop_job.RAMP_RATE = args.ramp_rate  # schedule_speeds reads the module's constant
+    if args.ramp_rate is not None and not 0 < args.ramp_rate <= 1:
+        ap.error("--ramp-rate: expected a rate in (0, 1] m/s per hop")
     machine["ramp_rate_m_s_per_hop"] = args.ramp_rate
     scenarios = _scenarios(
         args.extended, args.hops, args.contact, args.timestep, args.settle_landing, args.schedule
@@ -298,6 +293,7 @@ def main() -> None:
                 animation=False,
                 straight_landing=args.straight_landing or args.landing == "straight",
                 **kw,
+                **({"ramp_rate": args.ramp_rate} if "schedule" in kw and args.ramp_rate else {}),
             )
             fail = s["failure"]
             row = {

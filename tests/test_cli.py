@@ -292,3 +292,46 @@ def test_bad_option_is_usage_error(capsys):
     with pytest.raises(SystemExit) as info:
         main(["hop", "--bogus"])
     assert info.value.code == 2
+
+
+@pytest.mark.parametrize(
+    "args, reason",
+    [
+        (["hop", "--ramp-rate", "0.01"], "ramps a --speed-schedule"),
+        (["hop", "--speed-schedule", "0.2:2,0.3:2", "--ramp-rate", "0"], "within (0, 1]"),
+        (["hop", "--speed-schedule", "0.2:2,0.3:2", "--ramp-rate", "nan"], "within (0, 1]"),
+        (["validate", "--engine", "mujoco", "--ramp-rate", "0.01"], "ramps a --speed-schedule"),
+    ],
+)
+def test_ramp_rate_bad_input_is_one_line(tmp_path, capsys, args, reason):
+    """--ramp-rate without a schedule, or outside (0, 1] m/s per hop: exit 2 before any
+    gait is solved, one line naming the option."""
+    assert main([*args, "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("slipgait: error: --ramp-rate: ")
+    assert reason in err[0]
+    assert not (tmp_path / "out").exists()
+
+
+def test_ramp_rate_default_in_help_is_the_jobs():
+    """The CLI's help states the hop job's ramp without importing the jobs (cli.common)."""
+    from slipgait.cli.common import RAMP_RATE_DEFAULT
+    from slipgait.jobs.hop import RAMP_RATE
+
+    assert RAMP_RATE_DEFAULT == RAMP_RATE
+
+
+@pytest.mark.parametrize("rate", [0.025, 0.01])
+def test_schedule_speeds_ramp_at_the_given_rate(rate):
+    """Each hop's nominal speed moves toward its segment's speed by at most ``rate``, and
+    reaches it: 0.2 -> 0.3 m/s takes ceil(0.1 / rate) hops."""
+    from slipgait.jobs.hop import schedule_speeds
+
+    speeds = schedule_speeds([(0.2, 3), (0.3, 20), (0.2, 20)], rate)
+    assert speeds.size == 43
+    steps = np.diff(speeds)
+    assert np.all(np.abs(steps) <= rate + 1e-12)
+    ramp = math.ceil(0.1 / rate - 1e-9)
+    np.testing.assert_allclose(speeds[3 + ramp - 1 : 23], 0.3, atol=1e-12)
+    assert speeds[3 + ramp - 2] < 0.3 - 1e-9  # not there one hop earlier
+    np.testing.assert_allclose(speeds[23 + ramp - 1 :], 0.2, atol=1e-12)

@@ -12,6 +12,11 @@ MAX_HOPS = 10_000
 """Most hops one command simulates (gait.hops has the same bound)."""
 
 
+RAMP_RATE_DEFAULT = 0.025
+"""m/s per hop: slipgait.jobs.hop.RAMP_RATE, for the help texts (the CLI does not import the
+jobs before it runs one; tests/test_cli.py checks that the two agree)."""
+
+
 def check_count(value: int | None, option: str, lo: int, hi: int) -> None:
     """A size-like option (hops, steps, repeats) within [lo, hi]: ConfigError otherwise (a
     count the user did not mean, 10**9 hops, would otherwise run for days)."""

@@ -7,7 +7,13 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from slipgait.cli.common import MAX_HOPS, add_config_options, check_count, check_finite
+from slipgait.cli.common import (
+    MAX_HOPS,
+    RAMP_RATE_DEFAULT,
+    add_config_options,
+    check_count,
+    check_finite,
+)
 from slipgait.errors import ConfigError
 from slipgait.io.config import load_config
 
@@ -101,8 +107,15 @@ def register(sub) -> None:
     p.add_argument(
         "--speed-schedule",
         metavar="V:N,...",
-        help='speeds and hop counts, e.g. "0.2:20,1.0:40,0.2:20" (gaits from the library, ramped '
-        "over 10 hops; implies --stabilize and sets --hops)",
+        help='speeds and hop counts, e.g. "0.2:20,1.0:40,0.2:20" (gaits from the library, '
+        "ramped at --ramp-rate; implies --stabilize and sets --hops)",
+    )
+    p.add_argument(
+        "--ramp-rate",
+        type=float,
+        metavar="R",
+        help="m/s per hop: how fast --speed-schedule ramps between its speeds (default "
+        f"{RAMP_RATE_DEFAULT}: slipgait.jobs.hop.RAMP_RATE)",
     )
     p.set_defaults(func=run)
 
@@ -148,6 +161,8 @@ def run(args: argparse.Namespace) -> int:
     schedule = parse_schedule(args.speed_schedule) if args.speed_schedule else None
     if schedule and (args.speed is not None or args.gait):
         raise ConfigError("--speed-schedule", "sets the speeds: drop --speed / --gait")
+    if args.ramp_rate is not None and not schedule:
+        raise ConfigError("--ramp-rate", "ramps a --speed-schedule: give one or drop it")
     summary = run_hop_job(
         config,
         Path(args.out),
@@ -159,6 +174,7 @@ def run(args: argparse.Namespace) -> int:
         stabilize=True if args.stabilize else None,
         disturbances=disturbances,
         schedule=schedule,
+        **({} if args.ramp_rate is None else {"ramp_rate": args.ramp_rate}),
     )
     s = summary
     print(

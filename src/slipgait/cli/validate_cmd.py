@@ -9,7 +9,7 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from slipgait.cli.common import add_config_options, check_count
+from slipgait.cli.common import RAMP_RATE_DEFAULT, add_config_options, check_count
 from slipgait.errors import ConfigError
 from slipgait.io.config import load_config
 
@@ -69,8 +69,15 @@ def register(sub) -> None:
     p.add_argument(
         "--speed-schedule",
         metavar="V:N,...",
-        help='speeds and hops, e.g. "0.2:20,1.0:40,0.2:20": library gaits in turn, with a ramp '
-        "of intermediate gaits (steps of 0.1 m/s, 2 hops each) between speeds",
+        help='speeds and hops, e.g. "0.2:20,1.0:40,0.2:20": library gaits in turn, ramped at '
+        "--ramp-rate between speeds and gain-scheduled, as slipgait hop --speed-schedule",
+    )
+    p.add_argument(
+        "--ramp-rate",
+        type=float,
+        metavar="R",
+        help="m/s per hop: how fast --speed-schedule ramps between its speeds (default "
+        f"{RAMP_RATE_DEFAULT}, slipgait hop's; MuJoCo's default contact needs 0.015 or less)",
     )
     p.add_argument("--hops", type=int, metavar="N", help="hops to run (default 10)")
     p.add_argument(
@@ -374,6 +381,8 @@ def _run_closed_loop(args) -> int:
         )
     if args.speed is not None and args.gait is not None:
         raise ConfigError("--speed", "solves for a gait: drop --gait")
+    if args.ramp_rate is not None and schedule is None:
+        raise ConfigError("--ramp-rate", "ramps a --speed-schedule: give one or drop it")
     _landing(args)
     settings, gains = closed_loop_settings(args)
     config = load_config(args.config, args.set)
@@ -401,6 +410,7 @@ def _run_closed_loop(args) -> int:
             animation=not args.no_animation,
             progress=tick,
             straight_landing=_landing(args) == "straight",
+            **({} if args.ramp_rate is None else {"ramp_rate": args.ramp_rate}),
         )
     s = summary
     fail = s["failure"]

@@ -7,6 +7,7 @@ the directory (its layout is documented there) atomically.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -138,26 +139,34 @@ def parse_schedule(text: str) -> list[tuple[float, int]]:
     return out
 
 
-def schedule_speeds(schedule: list[tuple[float, int]]) -> np.ndarray:
+def check_ramp_rate(rate: float) -> float:
+    """A speed schedule's ramp, m/s per hop, within (0, 1] (ConfigError ``--ramp-rate``)."""
+    if not (isinstance(rate, (int, float)) and math.isfinite(rate) and 0.0 < rate <= 1.0):
+        raise ConfigError("--ramp-rate", f"must be within (0, 1] m/s per hop, got {rate}")
+    return float(rate)
+
+
+def schedule_speeds(schedule: list[tuple[float, int]], rate: float = RAMP_RATE) -> np.ndarray:
     """The nominal speed of every hop: each segment's speed, reached from the previous one at
-    RAMP_RATE m/s per hop."""
+    ``rate`` m/s per hop (default :data:`RAMP_RATE`)."""
     speeds = []
     current = schedule[0][0]
     for v, n in schedule:
         for _ in range(n):
-            current += float(np.clip(v - current, -RAMP_RATE, RAMP_RATE))
+            current += float(np.clip(v - current, -rate, rate))
             speeds.append(current)
     return np.array(speeds)
 
 
-def scheduled_feedback(config, schedule, loop0, fb0, design=feedback_for):
+def scheduled_feedback(config, schedule, loop0, fb0, design=feedback_for, rate=RAMP_RATE):
     """Hop -> feedback of the gait at the nearest grid speed (gain scheduling over the gait
     library: find_gait, the planned-landing loop and its design at each grid speed).
     ``design(gait, control, previous) -> (loop, feedback)`` designs each grid gait's loop
-    (default :func:`feedback_for`; ``previous`` the loop of the grid speed before)."""
+    (default :func:`feedback_for`; ``previous`` the loop of the grid speed before); ``rate``:
+    the ramp between the schedule's speeds, m/s per hop (:func:`schedule_speeds`)."""
     from slipgait.analysis.library import find_gait
 
-    speeds = schedule_speeds(schedule)
+    speeds = schedule_speeds(schedule, rate)
     lo, hi = float(speeds.min()), float(speeds.max())
     grid = np.unique(np.round(np.append(np.arange(lo, hi + 1e-9, SCHEDULE_STEP), hi), 6))
     table = {}
@@ -195,7 +204,7 @@ def scheduled_feedback(config, schedule, loop0, fb0, design=feedback_for):
             profile=prof,
         )
 
-    at.speeds = speeds  # for the report
+    at.speeds, at.rate = speeds, rate  # for the report
     return at
 
 
@@ -352,6 +361,7 @@ def run_hop_job(
     stabilize: bool | None = None,
     disturbances=None,
     schedule: list[tuple[float, int]] | None = None,
+    ramp_rate: float = RAMP_RATE,
 ) -> dict:
     """Run ``slipgait hop`` for ``config`` and write the results directory ``out_dir``.
 
@@ -359,12 +369,16 @@ def run_hop_job(
     touchdown state is found first (:func:`~slipgait.analysis.periodic.find_periodic_gait`), its
     Floquet multipliers computed, and ``hops`` consecutive hops of it simulated, each flight
     re-planned from its actual takeoff toward the gait's touchdown state.  ``perturb`` starts
-    the hops off the gait by the given amounts.  Returns the summary dictionary.
+    the hops off the gait by the given amounts.  ``schedule`` ([(speed, hops), ...]) runs
+    the stabilized hopper through those speeds, ramped at ``ramp_rate`` m/s per hop and
+    gain-scheduled over the gait library (:func:`scheduled_feedback`).  Returns the summary
+    dictionary.
     """
     t_start = time.perf_counter()
     check_output_directory(out_dir)  # a destination that may not be replaced: before any work
     gopt = config.gait
     stabilize = config.control.stabilize if stabilize is None else stabilize
+    ramp_rate = check_ramp_rate(ramp_rate)
     if schedule:
         stabilize = True
         hops = sum(n for _, n in schedule)
@@ -395,7 +409,7 @@ def run_hop_job(
         if stabilize:
             loop, feedback = feedback_for(gait, config.control)
             if schedule:
-                feedback = scheduled_feedback(config, schedule, loop, feedback)
+                feedback = scheduled_feedback(config, schedule, loop, feedback, rate=ramp_rate)
             run_problem = replace(run_problem, touchdown=TouchdownState.from_vector(loop.nominal))
             target = None
     else:
@@ -455,6 +469,11 @@ def _run_and_write(
             "impact_energy_loss_J": loop.impact_energy_loss_J,
             "open_loop_multipliers_of_the_controlled_map": multiplier_record(fb.open_loop),
         }
+        if hasattr(feedback, "speeds"):  # a speed schedule (scheduled_feedback)
+            summary["speed_schedule"] = {
+                "ramp_m_s_per_hop": feedback.rate,
+                "hop_speeds_m_s": feedback.speeds.tolist(),
+            }
     if disturbances is not None:
         d = disturbances
         summary["disturbances"] = {

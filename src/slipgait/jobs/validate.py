@@ -129,25 +129,26 @@ class _Cached:
         return self.cache[k]
 
 
-def _scheduled(config: Config, schedule, design, hops_out: list, loop_design=None):
+def _scheduled(config: Config, schedule, design, hops_out: list, loop_design=None, rate=None):
     """Hop -> NominalGait over a speed schedule, as ``slipgait hop --speed-schedule`` runs it:
-    every hop's nominal speed ramps from one segment to the next at the hop job's rate
-    (:data:`slipgait.jobs.hop.RAMP_RATE` m/s per hop); with the stabilizer the feedback is
-    gain-scheduled over the library's gaits every :data:`slipgait.jobs.hop.SCHEDULE_STEP`
-    (the hop job's schedule: nominal state, target, inputs and profile interpolated), without
-    it each hop follows the library gait nearest its speed on that grid.  ``loop_design``:
-    the grid gaits' designer given to ``scheduled_feedback`` (default: its own,
-    :func:`slipgait.jobs.hop.feedback_for`)."""
+    every hop's nominal speed ramps from one segment to the next at ``rate`` m/s per hop
+    (default the hop job's, :data:`slipgait.jobs.hop.RAMP_RATE`); with the stabilizer the
+    feedback is gain-scheduled over the library's gaits every
+    :data:`slipgait.jobs.hop.SCHEDULE_STEP` (the hop job's schedule: nominal state, target,
+    inputs and profile interpolated), without it each hop follows the library gait nearest
+    its speed on that grid.  ``loop_design``: the grid gaits' designer given to
+    ``scheduled_feedback`` (default: its own, :func:`slipgait.jobs.hop.feedback_for`)."""
     from slipgait.analysis.library import find_gait
     from slipgait.control.hopper import NominalGait
-    from slipgait.jobs.hop import SCHEDULE_STEP, schedule_speeds, scheduled_feedback
+    from slipgait.jobs.hop import RAMP_RATE, SCHEDULE_STEP, schedule_speeds, scheduled_feedback
 
-    speeds = schedule_speeds(list(schedule))
+    rate = RAMP_RATE if rate is None else rate
+    speeds = schedule_speeds(list(schedule), rate)
     hops_out.append(len(speeds))
     kpm = config.problem.stiffness_per_mass
     if design is not None:
         extra = {} if loop_design is None else {"design": loop_design}
-        at = scheduled_feedback(config, list(schedule), None, None, **extra)
+        at = scheduled_feedback(config, list(schedule), None, None, rate=rate, **extra)
 
         def build(k):
             fb = at(k)
@@ -326,6 +327,7 @@ def run_closed_loop_job(
     progress: Callable[[int, int], None] | None = None,
     command: str = "validate",
     straight_landing: bool | None = None,
+    ramp_rate: float | None = None,
 ) -> dict:
     """Run the closed-loop controller in MuJoCo and write ``out_dir`` (module docstring).
 
@@ -339,8 +341,9 @@ def run_closed_loop_job(
     :data:`STRAIGHT_LANDING_SPEED` from ``gains.landing_clearance`` or
     :data:`STRAIGHT_LANDING_CLEARANCE`; the controller with ``impact_model="leg"`` and
     :data:`STRAIGHT_LANDING_GAINS` where ``gains`` leaves them at their defaults; with a
-    ``schedule`` that loop gain-scheduled over the library's gaits).  Returns the summary
-    (validation.json).
+    ``schedule`` that loop gain-scheduled over the library's gaits).  ``ramp_rate``: the
+    schedule's ramp between speeds, m/s per hop (default ``slipgait hop``'s,
+    :data:`slipgait.jobs.hop.RAMP_RATE`).  Returns the summary (validation.json).
     """
     from slipgait.validation.closed_loop import (
         HOP_COLUMNS,
@@ -383,10 +386,17 @@ def run_closed_loop_job(
     t_gait0 = time.perf_counter()
     if schedule is not None:
         count: list = []
-        sched, speeds = _scheduled(config, schedule, design, count, loop_design)
+        from slipgait.jobs.hop import RAMP_RATE, check_ramp_rate
+
+        rate = check_ramp_rate(RAMP_RATE if ramp_rate is None else ramp_rate)
+        sched, speeds = _scheduled(config, schedule, design, count, loop_design, rate)
         hops = count[0]
         records = [
-            {"schedule": [list(item) for item in schedule], "hop_speeds_m_s": speeds.tolist()}
+            {
+                "schedule": [list(item) for item in schedule],
+                "ramp_m_s_per_hop": rate,
+                "hop_speeds_m_s": speeds.tolist(),
+            }
         ]
     else:
         hops = 10 if hops is None else hops
