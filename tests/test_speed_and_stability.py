@@ -619,3 +619,35 @@ def test_a_blind_step_is_recovered_with_the_landing_window(window_loop, height):
     assert abs(abs(off) - 0.0125) < 2e-3 and np.sign(off) == -np.sign(height)
     assert records[4]["deviation"] > 0.3  # a real disturbance (measured 1.2 and 0.9)
     assert records[-1]["deviation"] < 1e-3
+
+
+def test_landing_window_flight_keeps_the_angular_momentum_on_both_engines():
+    """In flight nothing acts about the CoM, so its angular momentum must stay constant.  The
+    window's profile is only C^2 at its start T_w (the joints' third derivative jumps): both
+    engines restart the flight's integration there (hybrid.engine: _flight_to_plan_end, the
+    touchdown flight's restarts), as a step across it loses DOP853's error control.  Measured
+    2026-12-15 on this hop (a 5 mm lower ground: the flight crosses T_w and the plan's end):
+    relative drift 2.9e-9 stepping across T_w, 1.2e-12 (fast) and 1.8e-12 (reference) with
+    the restart, 1.0e-12 without a window; bound 1e-10."""
+    gait = find_periodic_gait(default_config().problem)
+    base = replace(
+        gait.problem,
+        profile=replace(gait.problem.profile, landing_window=0.008, window_overrun=0.008),
+        landing_speed=0.4, landing_vx=0.46, target=gait.touchdown, ground_height=-0.005,
+    )  # fmt: skip
+    for engine in ("fast", "reference"):
+        p = replace(base, options=replace(base.options, engine=engine))
+        eng = get_engine(engine)
+        hop = eng.hop(p)
+        tw = hop.plan.window_start
+        assert tw > 0.0 and tw in hop.flight.raw.t  # a step ends exactly at the window's start
+        stance = hop.stance.final_state
+        n = p.chain.n
+        to_plan_end, _ = eng.flight(p, stance[:n], stance[n : 2 * n], 0.0, 0.0, until="plan_end")
+        for f in (hop.flight, to_plan_end):
+            ts = np.linspace(f.raw.t[0], f.raw.t[-1], 801)
+            moments = []
+            for t in ts:
+                q, dq, _ = f.model.full_state(t, f.raw.sol(t))
+                moments.append(p.chain.angular_momentum_about_com(q, dq))
+            assert np.ptp(moments) < 1e-10 * np.max(np.abs(moments))

@@ -483,11 +483,11 @@ class Engine(ABC):
                 state_labels(FLIGHT),
             )
         if until == "plan_end":
-            raw = self.integrate(problem, dyn, GS_PLAN_END, 0.0, y0, plan.duration)
+            raw = self._flight_to_plan_end(problem, dyn, y0, plan)
             if raw.status != 0:
                 raise_failure(raw, GS_PLAN_END, t0, ("integration_failed", ""))
         else:
-            raw = self._flight_to_touchdown(problem, dyn, y0, t0)
+            raw = self._flight_to_touchdown(problem, dyn, y0, t0, plan.window_start)
         return PhaseResult("flight", t0, t0 + raw.t[-1], raw, dyn, 0.0, ground), plan
 
     _landing_reuse: bool = False
@@ -546,9 +546,7 @@ class Engine(ABC):
             if plan is None:
                 raise no_flight(t0, q, dq)
             plan = windowed(problem, profile, q, dq, plan, v)  # the torso: target's angle
-            raw = self.integrate(
-                problem, self.flight_model(problem, plan), GS_PLAN_END, 0.0, y0, plan.duration
-            )
+            raw = self._flight_to_plan_end(problem, self.flight_model(problem, plan), y0, plan)
             if raw.status != 0:
                 raise_failure(raw, GS_PLAN_END, t0, ("integration_failed", ""))
             y = raw.y[:, -1]
@@ -645,7 +643,44 @@ class Engine(ABC):
             profile=profile,
         )
 
-    def _flight_to_touchdown(self, problem: HopProblem, dyn, y0: np.ndarray, t0: float):
+    def _flight_to_plan_end(self, problem: HopProblem, dyn, y0: np.ndarray, plan):
+        """The flight from takeoff to the plan's end, tau = T_f (no touchdown guard), restarted
+        at a landing window's start T_w (``plan.window_start``, 0: none): the profile is only
+        C^2 there (:func:`~slipgait.control.flight.landing_window_plan`), the joints' third
+        derivative jumps, and an integrator stepping across it loses its error control (as at
+        the touchdown flight's restarts, :meth:`_flight_to_touchdown`)."""
+        split = plan.window_start
+        if not 0.0 < split < plan.duration:
+            return self.integrate(problem, dyn, GS_PLAN_END, 0.0, y0, plan.duration)
+        first = self.integrate(problem, dyn, GS_PLAN_END, 0.0, y0, split)
+        if first.status != 0:
+            return first
+        second = self.integrate(problem, dyn, GS_PLAN_END, split, first.y[:, -1], plan.duration)
+        return self._joined_flight([first, second], y0.size)
+
+    def _joined_flight(self, segments: list, size: int):
+        """One result from a flight's consecutive integrations (:meth:`join`): their steps,
+        events and dense outputs joined; a segment that starts where the one before it ended
+        (a restart at a landing window's start) drops its first point, the same instant."""
+        n_g = len(segments[0].t_events)
+        if len(segments) == 1:  # the usual flight: its own interpolant, nothing to join
+            sol = segments[0].sol
+        else:
+            ts = np.concatenate([seg.sol.ts[:-1] for seg in segments] + [segments[-1].sol.ts[-1:]])
+            sol = self.join_dense(ts, segments)
+        pairs = zip(segments[:-1], segments[1:], strict=True)
+        first = [0] + [1 if seg.t[0] == prev.t[-1] else 0 for prev, seg in pairs]
+        t_all = _joined([seg.t[i:] for seg, i in zip(segments, first, strict=True)])
+        y_all = _joined([seg.y[:, i:] for seg, i in zip(segments, first, strict=True)], axis=1)
+        t_events = [_joined([seg.t_events[i] for seg in segments]) for i in range(n_g)]
+        y_events = [
+            _joined([seg.y_events[i].reshape(-1, size) for seg in segments]) for i in range(n_g)
+        ]
+        return self.join(segments, t=t_all, y=y_all, sol=sol, t_events=t_events, y_events=y_events)
+
+    def _flight_to_touchdown(
+        self, problem: HopProblem, dyn, y0: np.ndarray, t0: float, split: float = 0.0
+    ):
         """The flight's touchdown logic, robust to grazing contact.
 
         A foot that lands (nearly) at rest touches the ground tangentially, so ``y_f`` may dip
@@ -654,7 +689,8 @@ class Engine(ABC):
         upward); a minimum below the ground means the foot went through it between two steps:
         the touchdown is the first root of ``y_f`` before it; a minimum above the ground but
         within ``contact_tolerance`` is a tangential touchdown at the minimum; a minimum higher
-        up restarts the integration just after it.
+        up restarts the integration just after it.  A landing window's start ``split`` (s; 0:
+        none) restarts it there too (:meth:`_flight_to_plan_end`).
         """
         opt = problem.options
         gs = GUARD_SETS[GS_TOUCHDOWN]
@@ -663,8 +699,12 @@ class Engine(ABC):
         segments = []
         t_td = None
         while True:
-            raw = self.integrate(problem, dyn, GS_TOUCHDOWN, t_start, y_start, opt.max_flight_time)
+            bound = split if t_start < split < opt.max_flight_time else opt.max_flight_time
+            raw = self.integrate(problem, dyn, GS_TOUCHDOWN, t_start, y_start, bound)
             segments.append(raw)
+            if raw.status == 0 and bound < opt.max_flight_time:  # the window's start
+                t_start, y_start = bound, raw.y[:, -1]
+                continue
             if raw.status != 1:
                 break
             if len(raw.t_events[i_td]):
@@ -683,19 +723,8 @@ class Engine(ABC):
                 break
             t_start = t_min + _RESTART_DELAY
             y_start = raw.sol(t_start)
-        n_g = len(gs.guards)
-        if len(segments) == 1:  # the usual flight: its own interpolant, nothing to join
-            sol = segments[0].sol
-        else:
-            ts = np.concatenate([seg.sol.ts[:-1] for seg in segments] + [segments[-1].sol.ts[-1:]])
-            sol = self.join_dense(ts, segments)
-        t_all = _joined([seg.t for seg in segments])
-        y_all = _joined([seg.y for seg in segments], axis=1)
-        t_events = [_joined([seg.t_events[i] for seg in segments]) for i in range(n_g)]
-        y_events = [
-            _joined([seg.y_events[i].reshape(-1, y0.size) for seg in segments]) for i in range(n_g)
-        ]
-        out = self.join(segments, t=t_all, y=y_all, sol=sol, t_events=t_events, y_events=y_events)
+        out = self._joined_flight(segments, y0.size)
+        t_all, y_all, sol = out.t, out.y, out.sol
         if t_td is None:  # the last segment ended on a failure guard or at max_flight_time
             _check_step(problem, segments, t0 + float(t_all[-1]), y_all[:, -1])
             raise_failure(
