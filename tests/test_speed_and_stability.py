@@ -651,3 +651,13 @@ def test_landing_window_flight_keeps_the_angular_momentum_on_both_engines():
                 q, dq, _ = f.model.full_state(t, f.raw.sol(t))
                 moments.append(p.chain.angular_momentum_about_com(q, dq))
             assert np.ptp(moments) < 1e-10 * np.max(np.abs(moments))
+
+
+def test_a_window_loop_whose_landing_falls_back_is_refused(fast_gait):
+    """At 1.0 m/s a 6 mm window with a 0.2 m/s landing and no horizontal landing velocity
+    (the fixed point's start) has no plan that lands as asked (the best found ends 1 mm above
+    the ground nearly at rest, measured 2026-12-15), so every planned landing falls back
+    to the unadjusted plan, which lands at rest: the solver's "fixed point" was then the gait's
+    own state with no impact, a loop without its window.  controlled refuses it."""
+    with pytest.raises(GaitSolveFailure, match="landing window"):
+        controlled(fast_gait, 0.2, None, 0.01, (0.006, 0.008))

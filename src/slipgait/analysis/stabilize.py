@@ -39,7 +39,7 @@ from slipgait.control.hopper import APPROACH_MIN_SPEED, approach_dynamics, leg_i
 from slipgait.control.stabilizer import INPUT_LIMITS, INPUTS, HopFeedback, hop_command
 from slipgait.engines import get_engine
 from slipgait.errors import ConfigError, SimulationFailure
-from slipgait.hybrid.engine import problem_at
+from slipgait.hybrid.engine import LANDING_FALLBACK_MISS, problem_at
 from slipgait.hybrid.problem import HopProblem, TouchdownState
 from slipgait.models.layout import FLIGHT, stance_layout, state_labels, touchdown_layout
 from slipgait.schema import one_of, option, validate, within
@@ -340,7 +340,7 @@ def controlled(
         return ControlledGait(gait, x_star, x_star.copy(), base)
     n = gait.problem.chain.n
     if window[0] > 0.0:
-        gait = _window_lifted(gait, x_star, base)
+        gait = _window_lifted(gait, x_star, x_star, base)
 
     scale = np.array([0.1, 0.01])  # m/s of the landing's vx, 1 of the preload: z of order 1
 
@@ -367,6 +367,16 @@ def controlled(
         )
     raw = solve_equations(fixed_point, z0, max_iterations=60, size=2 * n + 2)
     err = float(np.linalg.norm(fixed_point(raw.x)))
+    for _ in range(WINDOW_RELIFT_ROUNDS if window[0] > 0.0 else 0):
+        # the swing lifted at the gait's state with no horizontal landing velocity does not
+        # fit the loop's (measured 2026-12-15 at 1.0 m/s: 367 of 438 hops of the solve lifted
+        # again, a map in pieces); lift it at the solve's end point and solve again from there
+        lifted = _window_lifted(gait, raw.x[: 2 * n], x_star, inputs_of(raw.x))
+        if lifted.problem.profile == gait.problem.profile and err <= 1e-9:
+            break
+        gait = lifted
+        raw = solve_equations(fixed_point, raw.x, max_iterations=60, size=2 * n + 2)
+        err = float(np.linalg.norm(fixed_point(raw.x)))
     if err > 1e-9:
         inputs = inputs_of(raw.x)
         raise GaitSolveFailure(
@@ -385,9 +395,12 @@ def controlled(
 
 WINDOW_LIFT_ROUNDS = 3
 """Times :func:`controlled` lifts a landing-window loop's swing at its nominal hop."""
+WINDOW_RELIFT_ROUNDS = 3
+"""Times :func:`controlled` lifts a landing-window loop's swing again at the fixed point
+found, and solves again (the first lift is at the gait's state, no landing velocity known)."""
 
 
-def _window_lifted(gait: PeriodicGait, x_star, base: dict) -> PeriodicGait:
+def _window_lifted(gait: PeriodicGait, x, x_star, base: dict) -> PeriodicGait:
     """``gait`` with the swing offsets that its planned landing lifts to at the nominal hop
     (:meth:`~slipgait.hybrid.engine.Engine.planned_landing`: with a landing window the swing
     must stay above the window's start once it has risen above it): the loop's own profile, so
@@ -396,7 +409,7 @@ def _window_lifted(gait: PeriodicGait, x_star, base: dict) -> PeriodicGait:
     engine = get_engine(gait.problem.options.engine)
     st = stance_layout(gait.problem.chain.n)
     for _ in range(WINDOW_LIFT_ROUNDS):
-        problem = _adjusted_problem(gait, x_star, x_star, base, {})
+        problem = _adjusted_problem(gait, x, x_star, base, {})
         stance, _ = engine.stance(problem)
         y = stance.final_state
         planned = engine.planned_landing(problem, y[st.q], y[st.dq], 0.0)
@@ -420,6 +433,22 @@ def _check_lands_at_plan_end(loop: ControlledGait, landing: float) -> None:
             0.0,
             0,
         )
+    if loop.gait.problem.profile.landing_window > 0.0:
+        # a windowed loop whose planned landing fell back to the unadjusted plan lands at rest,
+        # not as planned: a fixed point of another loop (measured 2026-12-15 at 1.0 m/s with a
+        # 6 mm window and a 0.2 m/s landing: the solver stopped at the gait's own state, every
+        # one of its 35 landings fallen back, impact 0)
+        miss = np.asarray(hop.next_touchdown["foot_velocity"]) - (
+            loop.base["landing_vx"], -loop.base["landing_vy"],
+        )  # fmt: skip
+        if float(np.max(np.abs(miss))) > LANDING_FALLBACK_MISS:
+            raise GaitSolveFailure(
+                f"no periodic gait with a {landing:g} m/s landing and a landing window: its "
+                f"planned landing misses the landing velocity by {np.max(np.abs(miss)):.3g} m/s",
+                loop.nominal,
+                0.0,
+                0,
+            )
 
 
 def _run(fun, points, executor):

@@ -69,6 +69,12 @@ LANDING_REUSE_MISS = 1e-9
 CLEARANCE_ROUNDS = 3
 """Times a planned landing whose foot dips below the ground before the plan's end lifts the
 swing and solves again (:meth:`Engine.planned_landing`)."""
+WINDOW_CLEARANCE_ROUNDS = 12
+"""The same for a plan with a landing window (:func:`~slipgait.control.flight.landing_window_plan`):
+its first segment squeezes the swing into T_w and matches the window's acceleration there, so
+a lift raises the foot less than :func:`_lifted_profile`'s first-order estimate; measured
+2026-12-15 at the 1.0 m/s gait's nominal hop (windows 5-8 mm, landings 0.2-0.4 m/s): after 3
+rounds the foot still dipped 1.1-5.0 mm through the ground mid-swing, after 12 it cleared."""
 CLEARANCE_SAMPLES = 64
 """Instants of the flight at which a planned landing checks the foot's clearance."""
 CLEARANCE_ROUNDOFF = 1e-9
@@ -616,7 +622,8 @@ class Engine(ABC):
 
         profile = problem.profile
         best = solve(profile)
-        for _ in range(CLEARANCE_ROUNDS):
+        rounds = WINDOW_CLEARANCE_ROUNDS if profile.landing_window > 0.0 else CLEARANCE_ROUNDS
+        for _ in range(rounds):
             dip, tau, plan = best[3]
             if best[0] > LANDING_FALLBACK_MISS or dip <= CLEARANCE_ROUNDOFF:
                 break
