@@ -661,3 +661,29 @@ def test_a_window_loop_whose_landing_falls_back_is_refused(fast_gait):
     own state with no impact, a loop without its window.  controlled refuses it."""
     with pytest.raises(GaitSolveFailure, match="landing window"):
         controlled(fast_gait, 0.2, None, 0.01, (0.006, 0.008))
+
+
+WINDOW_FAST = {**WINDOW, "landing_window": 0.006, "landing_speed": 0.3, "window_free_thigh": True}
+"""The landing-window loop at 1.0 m/s: a 6 mm window, a 0.3 m/s landing, the target thigh
+solved with the fixed point (``[control] window_free_thigh``)."""
+
+
+def test_a_blind_step_up_is_recovered_at_one_metre_per_second_with_the_window(fast_gait):
+    """With the target thigh a free variable of the fixed point the 1.0 m/s window loop
+    exists (without it none: the solve stops at residual 4e-3 to 2e-2) and recovers a +5 mm
+    step met blind: the foot meets it 16 ms before the plan's end, in the window (measured
+    2026-12-15: -16.1 ms; 30 hops, final deviation 1.4e-6).  The -5 mm step is not recovered
+    by this loop (README)."""
+    from slipgait.analysis.stabilize import stabilizing_feedback
+
+    loop, fb = stabilizing_feedback(fast_gait, ControlOptions(stabilize=True, **WINDOW_FAST))
+    assert loop.landing_speed == 0.3 and loop.gait.problem.profile.landing_window == 0.006
+    # the thigh's target moved off the gait's touchdown angle (measured +0.012 rad)
+    assert abs(loop.target[1] - fast_gait.touchdown.vector[1]) > 1e-3
+    assert np.max(np.abs(fb.closed_loop)) <= 0.5  # issue 12's bar (measured 0.186)
+    records, failure, step_hop = _blind_step(loop, fb, 0.005)
+    assert failure is None and len(records) == 30
+    off = step_hop.residual["touchdown_time_minus_plan_s"]
+    # 5 mm of a 6 mm window at 0.3 m/s: 16.7 ms early; 2 ms for the path's fit
+    assert abs(off + 0.0167) < 2e-3
+    assert records[-1]["deviation"] < 1e-3  # sustained.py's bar

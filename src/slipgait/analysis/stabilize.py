@@ -158,6 +158,14 @@ class ControlOptions:
         check=within(0.0, 0.03),
     )
 
+    window_free_thigh: bool = option(
+        False,
+        unit="-",
+        doc="landing window: the loop's fixed point also solves the flight plan's target thigh "
+        "angle (from a 0.5 m/s, 0.02 preload start; at 1.0 m/s the window loop has no fixed "
+        "point without it)",
+    )
+
     surprise_time: float = option(
         0.0,
         unit="s",
@@ -307,6 +315,7 @@ def controlled(
     seed: ControlledGait | None = None,
     hold_time: float = DEFAULT_HOLD_TIME,
     window: tuple[float, float] = (0.0, 0.0),
+    free_thigh: bool = False,
 ) -> ControlledGait:
     """The loop around ``gait``: the paper's at-rest landing (``landing=None``), or a planned
     landing at ``landing`` m/s straight down (0: at rest).  For a transversal landing
@@ -322,7 +331,13 @@ def controlled(
     With a planned landing the gait's flight profile holds the posture past the plan's end
     with ``hold_time`` (s, :mod:`slipgait.control.flight`; nothing before it changes), and
     ``window = (height, overrun)`` (m) gives its plan a landing window
-    (:func:`slipgait.control.flight.landing_window_plan`; height 0: none)."""
+    (:func:`slipgait.control.flight.landing_window_plan`; height 0: none).  ``free_thigh``
+    (with a window only): the flight plan's target thigh angle is a ninth unknown of the fixed
+    point (the loop's ``target``), solved from a 0.5 m/s landing velocity and a 0.02 preload
+    (from no landing velocity, at 1.0 m/s, every planned landing falls back).  Measured
+    2026-12-15 at 1.0 m/s with a 6 mm window and a 0.3 m/s landing: without it the solve
+    stops at residual 4e-3 to 2e-2 with the torso at 0.82-0.92 rad; with it, residual 8e-13,
+    the target thigh 0.012 rad up and the torso at 0.90 rad (the gait's: 0.535)."""
     x_star = gait.touchdown.vector
     if landing is None:
         return ControlledGait(gait, x_star, x_star.copy(), {})
@@ -339,39 +354,52 @@ def controlled(
     if landing == 0.0:
         return ControlledGait(gait, x_star, x_star.copy(), base)
     n = gait.problem.chain.n
+    free_thigh = bool(free_thigh and window[0] > 0.0)
+    start = {**base, "landing_vx": 0.5, "rest_length": 0.02} if free_thigh else base
     if window[0] > 0.0:
-        gait = _window_lifted(gait, x_star, x_star, base)
+        gait = _window_lifted(gait, x_star, x_star, start)
 
-    scale = np.array([0.1, 0.01])  # m/s of the landing's vx, 1 of the preload: z of order 1
+    # m/s of the landing's vx, 1 of the preload (rad of the target thigh): z of order 1
+    scale = np.array([0.1, 0.01, 0.01][: 3 if free_thigh else 2])
 
     def inputs_of(z):
-        vx, pre = z[2 * n :] * scale
+        vx, pre = z[2 * n : 2 * n + 2] * scale[:2]
         return {**base, "landing_vx": float(vx), "rest_length": float(pre)}
+
+    def target_of(z):
+        if not free_thigh:
+            return x_star
+        target = x_star.copy()
+        target[1] += float(z[2 * n + 2] * scale[2])
+        return target
 
     # the gait's own speed and apex rise (its foot lands at rest where its plan ends)
     _, _, speed0, apex0 = _plan_end_hop(ControlledGait(gait, x_star, x_star, {}), x_star, (), ())
 
     def fixed_point(z):
         try:
-            c = ControlledGait(gait, z[: 2 * n], x_star, inputs_of(z))
+            c = ControlledGait(gait, z[: 2 * n], target_of(z), inputs_of(z))
             x_next, _, speed, apex = _plan_end_hop(c, z[: 2 * n], (), ())
         except ConfigError as exc:  # an input beyond its bounds: a failed trial point
             raise SimulationFailure("invalid_input", "solver", 0.0, str(exc)) from None
         return np.concatenate((x_next - z[: 2 * n], [speed - speed0, 10.0 * (apex - apex0)]))
 
     z0 = np.concatenate((x_star, [0.0, 0.0]))
+    if free_thigh:
+        z0 = np.concatenate((x_star, [start["landing_vx"], start["rest_length"], 0.0] / scale))
     if seed is not None and seed.landing_speed == landing:  # continuation from a neighbour
         shift = seed.nominal - seed.gait.touchdown.vector
-        z0 = np.concatenate(
-            (x_star + shift, np.array([seed.base["landing_vx"], seed.base["rest_length"]]) / scale)
-        )
+        start = [seed.base["landing_vx"], seed.base["rest_length"]]
+        if free_thigh:
+            start.append(float(seed.target[1] - seed.gait.touchdown.vector[1]))
+        z0 = np.concatenate((x_star + shift, np.array(start) / scale))
     raw = solve_equations(fixed_point, z0, max_iterations=60, size=2 * n + 2)
     err = float(np.linalg.norm(fixed_point(raw.x)))
     for _ in range(WINDOW_RELIFT_ROUNDS if window[0] > 0.0 else 0):
         # the swing lifted at the gait's state with no horizontal landing velocity does not
         # fit the loop's (measured 2026-12-15 at 1.0 m/s: 367 of 438 hops of the solve lifted
         # again, a map in pieces); lift it at the solve's end point and solve again from there
-        lifted = _window_lifted(gait, raw.x[: 2 * n], x_star, inputs_of(raw.x))
+        lifted = _window_lifted(gait, raw.x[: 2 * n], target_of(raw.x), inputs_of(raw.x))
         if lifted.problem.profile == gait.problem.profile and err <= 1e-9:
             break
         gait = lifted
@@ -387,7 +415,7 @@ def controlled(
             int(raw.nfev),
             state_labels(touchdown_layout(n)) + (("landing_vx", "m/s"), ("rest_length", "1")),
         )
-    c = ControlledGait(gait, raw.x[: 2 * n], x_star, inputs_of(raw.x))
+    c = ControlledGait(gait, raw.x[: 2 * n], target_of(raw.x), inputs_of(raw.x))
     _, loss = controlled_map(c, c.nominal, np.zeros(0), ())
     _check_lands_at_plan_end(c, landing)
     return replace(c, impact_energy_loss_J=loss)
@@ -400,7 +428,7 @@ WINDOW_RELIFT_ROUNDS = 3
 found, and solves again (the first lift is at the gait's state, no landing velocity known)."""
 
 
-def _window_lifted(gait: PeriodicGait, x, x_star, base: dict) -> PeriodicGait:
+def _window_lifted(gait: PeriodicGait, x, target, base: dict) -> PeriodicGait:
     """``gait`` with the swing offsets that its planned landing lifts to at the nominal hop
     (:meth:`~slipgait.hybrid.engine.Engine.planned_landing`: with a landing window the swing
     must stay above the window's start once it has risen above it): the loop's own profile, so
@@ -409,7 +437,7 @@ def _window_lifted(gait: PeriodicGait, x, x_star, base: dict) -> PeriodicGait:
     engine = get_engine(gait.problem.options.engine)
     st = stance_layout(gait.problem.chain.n)
     for _ in range(WINDOW_LIFT_ROUNDS):
-        problem = _adjusted_problem(gait, x, x_star, base, {})
+        problem = _adjusted_problem(gait, x, target, base, {})
         stance, _ = engine.stance(problem)
         y = stance.final_state
         planned = engine.planned_landing(problem, y[st.q], y[st.dq], 0.0)
@@ -562,8 +590,9 @@ def stabilizing_feedback(
     for v in tries:
         try:
             loop = controlled(
-                gait, v, seed, control.hold_time, (control.landing_window, control.window_overrun)
-            )
+                gait, v, seed, control.hold_time,
+                (control.landing_window, control.window_overrun), control.window_free_thigh,
+            )  # fmt: skip
             break
         except GaitSolveFailure as exc:
             failure = failure or exc
