@@ -619,3 +619,71 @@ def test_a_blind_step_is_recovered_with_the_landing_window(window_loop, height):
     assert abs(abs(off) - 0.0125) < 2e-3 and np.sign(off) == -np.sign(height)
     assert records[4]["deviation"] > 0.3  # a real disturbance (measured 1.2 and 0.9)
     assert records[-1]["deviation"] < 1e-3
+
+
+def test_landing_window_flight_keeps_the_angular_momentum_on_both_engines():
+    """In flight nothing acts about the CoM, so its angular momentum must stay constant.  The
+    window's profile is only C^2 at its start T_w (the joints' third derivative jumps): both
+    engines restart the flight's integration there (hybrid.engine: _flight_to_plan_end, the
+    touchdown flight's restarts), as a step across it loses DOP853's error control.  Measured
+    2026-12-15 on this hop (a 5 mm lower ground: the flight crosses T_w and the plan's end):
+    relative drift 2.9e-9 stepping across T_w, 1.2e-12 (fast) and 1.8e-12 (reference) with
+    the restart, 1.0e-12 without a window; bound 1e-10."""
+    gait = find_periodic_gait(default_config().problem)
+    base = replace(
+        gait.problem,
+        profile=replace(gait.problem.profile, landing_window=0.008, window_overrun=0.008),
+        landing_speed=0.4, landing_vx=0.46, target=gait.touchdown, ground_height=-0.005,
+    )  # fmt: skip
+    for engine in ("fast", "reference"):
+        p = replace(base, options=replace(base.options, engine=engine))
+        eng = get_engine(engine)
+        hop = eng.hop(p)
+        tw = hop.plan.window_start
+        assert tw > 0.0 and tw in hop.flight.raw.t  # a step ends exactly at the window's start
+        stance = hop.stance.final_state
+        n = p.chain.n
+        to_plan_end, _ = eng.flight(p, stance[:n], stance[n : 2 * n], 0.0, 0.0, until="plan_end")
+        for f in (hop.flight, to_plan_end):
+            ts = np.linspace(f.raw.t[0], f.raw.t[-1], 801)
+            moments = []
+            for t in ts:
+                q, dq, _ = f.model.full_state(t, f.raw.sol(t))
+                moments.append(p.chain.angular_momentum_about_com(q, dq))
+            assert np.ptp(moments) < 1e-10 * np.max(np.abs(moments))
+
+
+def test_a_window_loop_whose_landing_falls_back_is_refused(fast_gait):
+    """At 1.0 m/s a 6 mm window with a 0.2 m/s landing and no horizontal landing velocity
+    (the fixed point's start) has no plan that lands as asked (the best found ends 1 mm above
+    the ground nearly at rest, measured 2026-12-15), so every planned landing falls back
+    to the unadjusted plan, which lands at rest: the solver's "fixed point" was then the gait's
+    own state with no impact, a loop without its window.  controlled refuses it."""
+    with pytest.raises(GaitSolveFailure, match="landing window"):
+        controlled(fast_gait, 0.2, None, 0.01, (0.006, 0.008))
+
+
+WINDOW_FAST = {**WINDOW, "landing_window": 0.006, "landing_speed": 0.3, "window_free_thigh": True}
+"""The landing-window loop at 1.0 m/s: a 6 mm window, a 0.3 m/s landing, the target thigh
+solved with the fixed point (``[control] window_free_thigh``)."""
+
+
+def test_a_blind_step_up_is_recovered_at_one_metre_per_second_with_the_window(fast_gait):
+    """With the target thigh a free variable of the fixed point the 1.0 m/s window loop
+    exists (without it none: the solve stops at residual 4e-3 to 2e-2) and recovers a +5 mm
+    step met blind: the foot meets it 16 ms before the plan's end, in the window (measured
+    2026-12-15: -16.1 ms; 30 hops, final deviation 1.4e-6).  The -5 mm step is not recovered
+    by this loop (README)."""
+    from slipgait.analysis.stabilize import stabilizing_feedback
+
+    loop, fb = stabilizing_feedback(fast_gait, ControlOptions(stabilize=True, **WINDOW_FAST))
+    assert loop.landing_speed == 0.3 and loop.gait.problem.profile.landing_window == 0.006
+    # the thigh's target moved off the gait's touchdown angle (measured +0.012 rad)
+    assert abs(loop.target[1] - fast_gait.touchdown.vector[1]) > 1e-3
+    assert np.max(np.abs(fb.closed_loop)) <= 0.5  # issue 12's bar (measured 0.186)
+    records, failure, step_hop = _blind_step(loop, fb, 0.005)
+    assert failure is None and len(records) == 30
+    off = step_hop.residual["touchdown_time_minus_plan_s"]
+    # 5 mm of a 6 mm window at 0.3 m/s: 16.7 ms early; 2 ms for the path's fit
+    assert abs(off + 0.0167) < 2e-3
+    assert records[-1]["deviation"] < 1e-3  # sustained.py's bar
