@@ -250,9 +250,7 @@ def _plan_end_hop(loop: ControlledGait, x, u, inputs):
     state (after the impact), the impact's energy loss (J), and the hop's speed (the foot's
     displacement over the cycle time, m/s) and apex rise (``v_y^2 / 2 g`` at takeoff, m)."""
     adj = dict(zip(inputs, np.asarray(u, dtype=float), strict=True))
-    problem = _adjusted_problem(loop.gait, x, loop.target, loop.base, adj)
-    if loop.approach > 0:
-        problem = replace(problem, planned_ground_height=float(loop.approach))
+    problem = _loop_problem(loop, x, adj)
     st = stance_layout(problem.chain.n)
     stance, _, flight, plan = get_engine(problem.options.engine).to_plan_end(problem)
     y_to = stance.final_state
@@ -274,6 +272,34 @@ def _plan_end_hop(loop: ControlledGait, x, u, inputs):
     vy_to = float(ch.com_velocity(y_to[st.q], y_to[st.dq])[1])
     apex = 0.5 * max(vy_to, 0.0) ** 2 / ch.gravity
     return np.concatenate((q, dq_plus)), float(loss), speed, apex
+
+
+def _loop_problem(loop: ControlledGait, x, adj: dict | None = None) -> HopProblem:
+    """The hop of ``loop`` from touchdown state ``x`` with the input adjustments ``adj``; with
+    an approach (:attr:`ControlledGait.approach`) its planned landing aims that high above the
+    ground."""
+    problem = _adjusted_problem(loop.gait, x, loop.target, loop.base, adj or {})
+    if loop.approach > 0:
+        problem = replace(problem, planned_ground_height=float(loop.approach))
+    return problem
+
+
+def _speed_and_apex(gait: PeriodicGait) -> tuple[float, float]:
+    """The gait's own speed and apex rise (its foot lands at rest where its plan ends): what a
+    loop around it keeps (:func:`_loop_residual`)."""
+    x_star = gait.touchdown.vector
+    _, _, speed, apex = _plan_end_hop(ControlledGait(gait, x_star, x_star, {}), x_star, (), ())
+    return speed, apex
+
+
+def _loop_residual(loop: ControlledGait, x, speed0: float, apex0: float) -> np.ndarray:
+    """The fixed-point conditions of a loop: its hop from ``x`` back at ``x``, at the speed
+    ``speed0`` and apex rise ``apex0`` (the apex weighted 10: m against m/s)."""
+    try:
+        x_next, _, speed, apex = _plan_end_hop(loop, x, (), ())
+    except ConfigError as exc:  # an input beyond its bounds: a failed trial point
+        raise SimulationFailure("invalid_input", "solver", 0.0, str(exc)) from None
+    return np.concatenate((x_next - x, [speed - speed0, 10.0 * (apex - apex0)]))
 
 
 def _approach(ch, q, dq, v, height: float):
@@ -373,16 +399,11 @@ def controlled(
         target[1] += float(z[2 * n + 2] * scale[2])
         return target
 
-    # the gait's own speed and apex rise (its foot lands at rest where its plan ends)
-    _, _, speed0, apex0 = _plan_end_hop(ControlledGait(gait, x_star, x_star, {}), x_star, (), ())
+    speed0, apex0 = _speed_and_apex(gait)
 
     def fixed_point(z):
-        try:
-            c = ControlledGait(gait, z[: 2 * n], target_of(z), inputs_of(z))
-            x_next, _, speed, apex = _plan_end_hop(c, z[: 2 * n], (), ())
-        except ConfigError as exc:  # an input beyond its bounds: a failed trial point
-            raise SimulationFailure("invalid_input", "solver", 0.0, str(exc)) from None
-        return np.concatenate((x_next - z[: 2 * n], [speed - speed0, 10.0 * (apex - apex0)]))
+        c = ControlledGait(gait, z[: 2 * n], target_of(z), inputs_of(z))
+        return _loop_residual(c, z[: 2 * n], speed0, apex0)
 
     z0 = np.concatenate((x_star, [0.0, 0.0]))
     if free_thigh:
@@ -447,15 +468,20 @@ def _window_lifted(gait: PeriodicGait, x, target, base: dict) -> PeriodicGait:
     return gait
 
 
-def _check_lands_at_plan_end(loop: ControlledGait, landing: float) -> None:
+def _check_lands_at_plan_end(
+    loop: ControlledGait, landing: float, kind: str = "landing", late: bool = False
+) -> None:
     """The event-based hop of the loop's fixed point must touch down where its plan ends (the
-    plan-end map is then the simulation's): a foot that meets the ground earlier scuffs."""
-    problem = _adjusted_problem(loop.gait, loop.nominal, loop.target, loop.base, {})
+    plan-end map is then the simulation's): a foot that meets the ground earlier scuffs.
+    ``late``: a touchdown after the plan's end is the loop's own (an approach: the plan ends
+    above the ground; the straight loop of :func:`controlled_leg_impact`), only an early one
+    fails.  ``kind`` names the landing in the failure's message."""
+    problem = _loop_problem(loop, loop.nominal)
     hop = get_engine(problem.options.engine).hop(problem)
     early = -hop.residual["touchdown_time_minus_plan_s"]
-    if abs(early) > 1e-6:
+    if (early if late else abs(early)) > 1e-6:
         raise GaitSolveFailure(
-            f"no periodic gait with a {landing:g} m/s landing: its foot reaches the ground "
+            f"no periodic gait with a {landing:g} m/s {kind}: its foot reaches the ground "
             f"{early:.3g} s before the plan ends (the swing scuffs)",
             loop.nominal,
             0.0,
@@ -661,14 +687,10 @@ def controlled_leg_impact(
             approach=float(approach),
         )
 
-    _, _, speed0, apex0 = _plan_end_hop(ControlledGait(gait, x_star, x_star, {}), x_star, (), ())
+    speed0, apex0 = _speed_and_apex(gait)
 
     def fixed_point(z):
-        try:
-            x_next, _, speed, apex = _plan_end_hop(loop_at(z), z[: 2 * n], (), ())
-        except ConfigError as exc:  # an input beyond its bounds: a failed trial point
-            raise SimulationFailure("invalid_input", "solver", 0.0, str(exc)) from None
-        return np.concatenate((x_next - z[: 2 * n], [speed - speed0, 10.0 * (apex - apex0)]))
+        return _loop_residual(loop_at(z), z[: 2 * n], speed0, apex0)
 
     z0 = (
         np.append(x_star, float(preload_guess))
@@ -688,7 +710,7 @@ def controlled_leg_impact(
         )
     c = loop_at(raw.x)
     _, loss = controlled_map(c, c.nominal, np.zeros(0), ())
-    _check_no_scuff(c, landing)
+    _check_lands_at_plan_end(c, landing, "straight-down landing", late=True)
     return replace(c, impact_energy_loss_J=loss)
 
 
@@ -712,24 +734,6 @@ def leg_impact_feedback(
         loop, control.method, LEG_IMPACT_INPUTS, rho=control.rho, far_rho=control.far_rho
     )
     return loop, fb
-
-
-def _check_no_scuff(loop: ControlledGait, landing: float) -> None:
-    """The event-based hop of the loop's fixed point must not meet the ground before its plan
-    ends (with an approach the plan ends above the ground: the touchdown comes after it)."""
-    problem = _adjusted_problem(loop.gait, loop.nominal, loop.target, loop.base, {})
-    if loop.approach > 0:
-        problem = replace(problem, planned_ground_height=float(loop.approach))
-    hop = get_engine(problem.options.engine).hop(problem)
-    early = -hop.residual["touchdown_time_minus_plan_s"]
-    if early > 1e-6:
-        raise GaitSolveFailure(
-            f"no periodic gait with a {landing:g} m/s straight-down landing: its foot reaches "
-            f"the ground {early:.3g} s before the plan ends (the swing scuffs)",
-            loop.nominal,
-            0.0,
-            0,
-        )
 
 
 def loop_hop_speed(loop: ControlledGait) -> float:
