@@ -129,10 +129,10 @@ class _Cached:
         return self.cache[k]
 
 
-def _scheduled(config: Config, schedule, design, hops_out: list, loop_design=None, rate=None):
+def _scheduled(config: Config, schedule, design, hops_out: list, rate: float, loop_design=None):
     """Hop -> NominalGait over a speed schedule, as ``slipgait hop --speed-schedule`` runs it:
     every hop's nominal speed ramps from one segment to the next at ``rate`` m/s per hop
-    (default the hop job's, :data:`slipgait.jobs.hop.RAMP_RATE`); with the stabilizer the
+    (:func:`slipgait.jobs.hop.schedule_speeds`); with the stabilizer the
     feedback is gain-scheduled over the library's gaits every
     :data:`slipgait.jobs.hop.SCHEDULE_STEP` (the hop job's schedule: nominal state, target,
     inputs and profile interpolated), without it each hop follows the library gait nearest
@@ -140,9 +140,8 @@ def _scheduled(config: Config, schedule, design, hops_out: list, loop_design=Non
     ``scheduled_feedback`` (default: its own, :func:`slipgait.jobs.hop.feedback_for`)."""
     from slipgait.analysis.library import find_gait
     from slipgait.control.hopper import NominalGait
-    from slipgait.jobs.hop import RAMP_RATE, SCHEDULE_STEP, schedule_speeds, scheduled_feedback
+    from slipgait.jobs.hop import SCHEDULE_STEP, schedule_speeds, scheduled_feedback
 
-    rate = RAMP_RATE if rate is None else rate
     speeds = schedule_speeds(list(schedule), rate)
     hops_out.append(len(speeds))
     kpm = config.problem.stiffness_per_mass
@@ -389,7 +388,7 @@ def run_closed_loop_job(
         from slipgait.jobs.hop import RAMP_RATE, check_ramp_rate
 
         rate = check_ramp_rate(RAMP_RATE if ramp_rate is None else ramp_rate)
-        sched, speeds = _scheduled(config, schedule, design, count, loop_design, rate)
+        sched, speeds = _scheduled(config, schedule, design, count, rate, loop_design)
         hops = count[0]
         records = [
             {
