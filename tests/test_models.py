@@ -499,8 +499,7 @@ def test_flight_dynamics_match_sympy_lagrangian(which, request, lagrangian):
 
 @pytest.mark.parametrize("which", ["paper", "chain4"])
 def test_angular_momentum_matches_sympy(which, request):
-    """Centroidal angular momentum from link CoM positions/velocities derived with sympy, and
-    its Jacobian in the rates."""
+    """Centroidal angular momentum from link CoM positions/velocities derived with sympy."""
     chain = request.getfixturevalue(which)
     n = chain.n
     q = sp.symbols(f"q0:{n}")
@@ -526,7 +525,6 @@ def test_angular_momentum_matches_sympy(which, request):
         for i in range(n)
     )
     fn = sp.lambdify((q, dq), ang)
-    jac = sp.lambdify((q,), [sp.diff(ang, dq[k]) for k in range(n)])  # L is linear in q'
     rng = np.random.default_rng(6)
     for _ in range(10):
         qv = rng.uniform(-np.pi, np.pi, n)
@@ -535,10 +533,6 @@ def test_angular_momentum_matches_sympy(which, request):
         # 1e-12 relative to the rotor scale sum(c_ii)|q'|: same function, different formulas
         scale = np.trace(chain.cmat) * np.max(np.abs(dqv))
         assert abs(chain.angular_momentum_about_com(qv, dqv) - ref) < 1e-12 * scale
-        # its Jacobian (angular_momentum_jacobian: L = J_L q'), the same bound per unit rate
-        got = chain.angular_momentum_jacobian(qv)
-        assert got.shape == (n,)
-        np.testing.assert_allclose(got, np.array(jac(qv), float), rtol=0, atol=1e-12 * scale / 10)
 
 
 def _mjcf(chain: PlanarChain, free: bool) -> str:

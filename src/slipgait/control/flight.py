@@ -384,10 +384,23 @@ WINDOW_EARLIEST = 0.4
 def _window_rates(chain: PlanarChain, q, com_velocity, foot_velocity, momentum) -> np.ndarray:
     """The joint rates q' with which the foot moves at ``foot_velocity`` while the CoM moves at
     ``com_velocity`` (ground frame) and the angular momentum about the CoM is ``momentum``:
-    ``J_c(q) q' = v_c - v_f`` (the CoM relative to the foot) and ``J_L(q) q' = L``
-    (:meth:`PlanarChain.com_jacobian`, :meth:`PlanarChain.angular_momentum_jacobian`), one
-    3 x 3 solve."""
-    m = np.vstack((chain.com_jacobian(q), chain.angular_momentum_jacobian(q)))
+    ``J_c(q) q' = v_c - v_f`` (the CoM relative to the foot) and ``A(q) q' = L``, one 3 x 3
+    solve.  With the link CoMs' Jacobians ``J_i[:, j] = G_ij (cos q_j, -sin q_j)`` (lever
+    ``G_ij`` = l_j below link i, d_i on it, 0 above), ``J_c = sum_i m_i J_i / M`` and
+    ``A_j = sum_i m_i (p_i x (J_i - J_c)[:, j]) - I_j`` (p_i about the CoM): the
+    ``angular_momentum_about_com`` of the chain, written as its matrix (a numpy expression
+    instead of three calls: the planned landing evaluates it ~50 times per plan)."""
+    n = chain.n
+    c, s = np.cos(q), np.sin(q)
+    lever = np.tril(np.broadcast_to(chain.length, (n, n)), -1) + np.diag(chain.d)
+    jx, jy = lever * c, -lever * s
+    mass = chain.m
+    mtot = float(mass.sum())
+    jcx, jcy = mass @ jx / mtot, mass @ jy / mtot
+    pos = chain.link_coms(q)
+    pos = pos - mass @ pos / mtot
+    a = mass @ (pos[:, :1] * (jy - jcy) - pos[:, 1:] * (jx - jcx)) - chain.inertia
+    m = np.vstack((jcx, jcy, a))
     b = np.concatenate((np.asarray(com_velocity) - np.asarray(foot_velocity), [momentum]))
     return np.linalg.solve(m, b)
 

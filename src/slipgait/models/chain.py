@@ -373,26 +373,6 @@ class PlanarChain:
         orbital = self.m @ (pos[:, 0] * vel[:, 1] - pos[:, 1] * vel[:, 0])
         return float(orbital - self.inertia @ np.asarray(dq, float))
 
-    def angular_momentum_jacobian(self, q: np.ndarray) -> np.ndarray:
-        """``J_L`` with ``L = J_L q'`` (:meth:`angular_momentum_about_com`, linear in the rates),
-        shape (n,), kg m^2.
-
-        With the link CoMs' Jacobians ``J_i[:, j] = G_ij (cos q_j, -sin q_j)`` (lever ``G_ij`` =
-        l_j below link i, d_i on it, 0 above) and ``J_c = sum_i m_i J_i / M``:
-        ``J_L[j] = sum_i m_i (p_i x (J_i - J_c)[:, j]) - I_j`` (p_i about the CoM), one numpy
-        expression (the landing window's plan evaluates it ~50 times)."""
-        q = np.asarray(q, float)
-        n = self.n
-        c, s = np.cos(q), np.sin(q)
-        lever = np.tril(np.broadcast_to(self.length, (n, n)), -1) + np.diag(self.d)
-        jx, jy = lever * c, -lever * s
-        mass = self.m
-        mtot = float(mass.sum())
-        jcx, jcy = mass @ jx / mtot, mass @ jy / mtot
-        pos = self.link_coms(q)
-        pos = pos - mass @ pos / mtot
-        return mass @ (pos[:, :1] * (jy - jcy) - pos[:, 1:] * (jx - jcx)) - self.inertia
-
     def foot_impact(
         self, q: np.ndarray, dq: np.ndarray, foot_velocity: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
