@@ -687,3 +687,29 @@ def test_a_blind_step_up_is_recovered_at_one_metre_per_second_with_the_window(fa
     # 5 mm of a 6 mm window at 0.3 m/s: 16.7 ms early; 2 ms for the path's fit
     assert abs(off + 0.0167) < 2e-3
     assert records[-1]["deviation"] < 1e-3  # sustained.py's bar
+
+
+def test_a_loop_whose_hops_fail_at_the_solve_end_is_refused_not_raised(monkeypatch):
+    """A loop whose hop fails at every trial point (here forced: the fixed-point residual
+    raises) has no fixed point: controlled raises GaitSolveFailure, so that
+    stabilizing_feedback goes on to its fallback landings, and stabilizing_feedback raises the
+    GaitSolveFailure when none has one (the residual at the solve's end point used to be
+    evaluated again, and its SimulationFailure escaped both)."""
+    from slipgait.analysis import stabilize
+    from slipgait.errors import SimulationFailure
+
+    gait = find_periodic_gait(default_config().problem)
+    tried = []
+
+    def failing(loop, x, speed0, apex0):
+        tried.append(loop.landing_speed)
+        raise SimulationFailure("integration_failed", "flight", 0.0, "forced")
+
+    monkeypatch.setattr(stabilize, "_loop_residual", failing)
+    with pytest.raises(GaitSolveFailure, match="no periodic gait with a 0.1 m/s landing"):
+        controlled(gait, 0.1)
+    tried.clear()
+    with pytest.raises(GaitSolveFailure):
+        stabilize.stabilizing_feedback(gait, ControlOptions(stabilize=True))
+    # the configured 0.1 m/s landing and then every fallback were tried
+    assert sorted(set(tried)) == sorted({0.1, *stabilize.LANDING_FALLBACKS})

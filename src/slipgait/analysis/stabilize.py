@@ -414,18 +414,20 @@ def controlled(
         if free_thigh:
             start.append(float(seed.target[1] - seed.gait.touchdown.vector[1]))
         z0 = np.concatenate((x_star + shift, np.array(start) / scale))
-    raw = solve_equations(fixed_point, z0, max_iterations=60, size=2 * n + 2)
-    err = float(np.linalg.norm(fixed_point(raw.x)))
+    raw, err = _solve_loop(fixed_point, z0, 2 * n + 2)
     for _ in range(WINDOW_RELIFT_ROUNDS if window[0] > 0.0 else 0):
         # the swing lifted at the gait's state with no horizontal landing velocity does not
         # fit the loop's (measured 2026-12-15 at 1.0 m/s: 367 of 438 hops of the solve lifted
         # again, a map in pieces); lift it at the solve's end point and solve again from there
-        lifted = _window_lifted(gait, raw.x[: 2 * n], target_of(raw.x), inputs_of(raw.x))
+        try:
+            lifted = _window_lifted(gait, raw.x[: 2 * n], target_of(raw.x), inputs_of(raw.x))
+        except SimulationFailure:  # the nominal hop at the end point fails: no fixed point
+            err = np.inf
+            break
         if lifted.problem.profile == gait.problem.profile and err <= 1e-9:
             break
         gait = lifted
-        raw = solve_equations(fixed_point, raw.x, max_iterations=60, size=2 * n + 2)
-        err = float(np.linalg.norm(fixed_point(raw.x)))
+        raw, err = _solve_loop(fixed_point, raw.x, 2 * n + 2)
     if err > 1e-9:
         inputs = inputs_of(raw.x)
         raise GaitSolveFailure(
@@ -440,6 +442,17 @@ def controlled(
     _, loss = controlled_map(c, c.nominal, np.zeros(0), ())
     _check_lands_at_plan_end(c, landing)
     return replace(c, impact_energy_loss_J=loss)
+
+
+def _solve_loop(fixed_point, z0, size: int):
+    """A loop's fixed point by :func:`solve_equations` from ``z0`` (60 iterations): the raw
+    result and the residual's 2-norm at its end point.  That residual is the solver's own
+    (``raw.fun``): where the hop fails there, it is solve_equations' failed value, a large
+    residual, and the caller refuses the loop as having no fixed point (evaluating the
+    residual again let the SimulationFailure escape, so that :func:`stabilizing_feedback`
+    never tried its fallback landings)."""
+    raw = solve_equations(fixed_point, z0, max_iterations=60, size=size)
+    return raw, float(np.linalg.norm(raw.fun))
 
 
 WINDOW_LIFT_ROUNDS = 3
@@ -697,8 +710,7 @@ def controlled_leg_impact(
         if seed is None
         else np.append(np.asarray(seed.nominal, float), float(seed.base["rest_length"]))
     )
-    raw = solve_equations(fixed_point, z0, max_iterations=60, size=2 * n + 2)
-    err = float(np.linalg.norm(fixed_point(raw.x)))
+    raw, err = _solve_loop(fixed_point, z0, 2 * n + 2)
     if err > 1e-9:
         raise GaitSolveFailure(
             f"no periodic gait with a {landing:g} m/s straight-down landing: the fixed point of "
