@@ -55,6 +55,7 @@ import numpy as np
 from slipgait.errors import ConfigError
 from slipgait.models.chain import PlanarChain, flight_bias, flight_mass_matrix
 from slipgait.models.layout import FLIGHT
+from slipgait.runtime import jit
 from slipgait.schema import one_of, option, validate, within
 
 __all__ = [
@@ -385,24 +386,103 @@ def _window_rates(chain: PlanarChain, q, com_velocity, foot_velocity, momentum) 
     """The joint rates q' with which the foot moves at ``foot_velocity`` while the CoM moves at
     ``com_velocity`` (ground frame) and the angular momentum about the CoM is ``momentum``:
     ``J_c(q) q' = v_c - v_f`` (the CoM relative to the foot) and ``A(q) q' = L``, one 3 x 3
-    solve.  With the link CoMs' Jacobians ``J_i[:, j] = G_ij (cos q_j, -sin q_j)`` (lever
-    ``G_ij`` = l_j below link i, d_i on it, 0 above), ``J_c = sum_i m_i J_i / M`` and
-    ``A_j = sum_i m_i (p_i x (J_i - J_c)[:, j]) - I_j`` (p_i about the CoM): the
-    ``angular_momentum_about_com`` of the chain, written as its matrix (a numpy expression
-    instead of three calls: the planned landing evaluates it ~50 times per plan)."""
-    n = chain.n
-    c, s = np.cos(q), np.sin(q)
-    lever = np.tril(np.broadcast_to(chain.length, (n, n)), -1) + np.diag(chain.d)
-    jx, jy = lever * c, -lever * s
-    mass = chain.m
-    mtot = float(mass.sum())
-    jcx, jcy = mass @ jx / mtot, mass @ jy / mtot
-    pos = chain.link_coms(q)
-    pos = pos - mass @ pos / mtot
-    a = mass @ (pos[:, :1] * (jy - jcy) - pos[:, 1:] * (jx - jcx)) - chain.inertia
-    m = np.vstack((jcx, jcy, a))
-    b = np.concatenate((np.asarray(com_velocity) - np.asarray(foot_velocity), [momentum]))
+    solve (:func:`_window_rates_kernel`)."""
+    return _window_rates_kernel(
+        chain.length, chain.d, chain.m, chain.inertia, np.asarray(q, dtype=float),
+        float(com_velocity[0]) - float(foot_velocity[0]),
+        float(com_velocity[1]) - float(foot_velocity[1]), float(momentum),
+    )  # fmt: skip
+
+
+_jit = jit(nogil=True)
+
+
+@_jit
+def _window_rates_kernel(length, d, mass, inertia, q, vx, vy, momentum):
+    """:func:`_window_rates` on the chain's arrays (``v = v_c - v_f``).  With the link CoMs'
+    Jacobians ``J_i[:, j] = G_ij (cos q_j, -sin q_j)`` (lever ``G_ij`` = l_j below link i,
+    d_i on it, 0 above; the angles from the vertical, the link CoMs at ``sum_j G_ij (sin q_j,
+    cos q_j)`` from the foot), ``J_c = sum_i m_i J_i / M`` and ``A_j = sum_i m_i (p_i x (J_i -
+    J_c)[:, j]) - I_j`` (p_i about the CoM): the ``angular_momentum_about_com`` of the chain,
+    written as its matrix.  Compiled (numba) because the planned landing integrates the
+    window's path ~15 times per hop, ~60 solves each: in numpy it was 89 % of a windowed
+    hop's time (measured 2026-12-15)."""
+    n = q.size
+    c = np.cos(q)
+    s = np.sin(q)
+    mtot = 0.0
+    for i in range(n):
+        mtot += mass[i]
+    lever = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i):
+            lever[i, j] = length[j]
+        lever[i, i] = d[i]
+    px = np.zeros(n)
+    py = np.zeros(n)
+    for i in range(n):
+        for j in range(n):
+            px[i] += lever[i, j] * s[j]
+            py[i] += lever[i, j] * c[j]
+    cx = 0.0
+    cy = 0.0
+    for i in range(n):
+        cx += mass[i] * px[i] / mtot
+        cy += mass[i] * py[i] / mtot
+    jcx = np.zeros(n)
+    jcy = np.zeros(n)
+    for j in range(n):
+        for i in range(n):
+            jcx[j] += mass[i] * lever[i, j] * c[j] / mtot
+            jcy[j] -= mass[i] * lever[i, j] * s[j] / mtot
+    m = np.zeros((3, n))
+    for j in range(n):
+        m[0, j] = jcx[j]
+        m[1, j] = jcy[j]
+        a = -inertia[j]
+        for i in range(n):
+            jx = lever[i, j] * c[j] - jcx[j]
+            jy = -lever[i, j] * s[j] - jcy[j]
+            a += mass[i] * ((px[i] - cx) * jy - (py[i] - cy) * jx)
+        m[2, j] = a
+    b = np.empty(3)
+    b[0] = vx
+    b[1] = vy
+    b[2] = momentum
     return np.linalg.solve(m, b)
+
+
+@_jit
+def _window_path_kernel(length, d, mass, inertia, q0, t0, t_end, steps, vc0, g, vf, momentum):
+    """The window's posture path (:func:`landing_window_plan`) from ``q0`` at ``t0`` to
+    ``t_end`` (s from takeoff; either direction): ``steps`` classic RK4 steps of
+    :func:`_window_rates_kernel` with the ballistic CoM ``v_c(tau) = v_c(0) - g tau e_y`` and
+    the foot at ``vf``.  Returns the posture and its rates at ``t_end``."""
+    h = (t_end - t0) / steps
+    qq = q0.copy()
+    tau = t0
+    for _ in range(steps):
+        k1 = _window_rates_kernel(
+            length, d, mass, inertia, qq, vc0[0] - vf[0], vc0[1] - g * tau - vf[1], momentum
+        )
+        k2 = _window_rates_kernel(
+            length, d, mass, inertia, qq + 0.5 * h * k1, vc0[0] - vf[0],
+            vc0[1] - g * (tau + 0.5 * h) - vf[1], momentum,
+        )  # fmt: skip
+        k3 = _window_rates_kernel(
+            length, d, mass, inertia, qq + 0.5 * h * k2, vc0[0] - vf[0],
+            vc0[1] - g * (tau + 0.5 * h) - vf[1], momentum,
+        )  # fmt: skip
+        k4 = _window_rates_kernel(
+            length, d, mass, inertia, qq + h * k3, vc0[0] - vf[0],
+            vc0[1] - g * (tau + h) - vf[1], momentum,
+        )  # fmt: skip
+        qq = qq + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        tau += h
+    rates = _window_rates_kernel(
+        length, d, mass, inertia, qq, vc0[0] - vf[0], vc0[1] - g * tau - vf[1], momentum
+    )
+    return qq, rates
 
 
 def landing_window_plan(
@@ -465,20 +545,14 @@ def landing_window_plan(
         return _window_rates(chain, qq, vc0 + np.array([0.0, -g * tau]), vf, mom)
 
     q_end, dq_end, _ = plan._polynomial(tf)
+    q_top = np.append(q_end, torso_angle)
 
     def path(t_end):
-        qq = np.append(q_end, torso_angle)
         steps = max(2, math.ceil(WINDOW_STEPS * abs(t_end - tf) / (tf - tw)))
-        h = (t_end - tf) / steps
-        tau = tf
-        for _ in range(steps):  # classic RK4 (a smooth 3-D ODE over ~10-30 ms)
-            k1 = rates(tau, qq)
-            k2 = rates(tau + 0.5 * h, qq + 0.5 * h * k1)
-            k3 = rates(tau + 0.5 * h, qq + 0.5 * h * k2)
-            k4 = rates(tau + h, qq + h * k3)
-            qq = qq + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-            tau += h
-        return qq, rates(tau, qq)
+        return _window_path_kernel(
+            chain.length, chain.d, chain.m, chain.inertia, q_top, tf, t_end, steps,
+            np.asarray(vc0, dtype=float), float(g), vf, float(mom),
+        )  # fmt: skip
 
     qw, dqw = path(tw)
     eps = 1e-4 * (tf - tw)  # the path's acceleration at T_w: a central difference along it
