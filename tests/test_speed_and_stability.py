@@ -658,8 +658,11 @@ def test_a_window_loop_whose_landing_falls_back_is_refused(fast_gait):
     (the fixed point's start) has no plan that lands as asked (the best found ends 1 mm above
     the ground nearly at rest, measured 2026-12-15), so every planned landing falls back
     to the unadjusted plan, which lands at rest: the solver's "fixed point" was then the gait's
-    own state with no impact, a loop without its window.  controlled refuses it."""
-    with pytest.raises(GaitSolveFailure, match="landing window"):
+    own state with no impact, a loop without its window.  controlled refuses it, whether its
+    solve stops on such a point (refused by the check of the nominal hop's landing: "landing
+    window") or, as since the windowless planned landing is the first fallback, stops short
+    of any fixed point (measured 2026-12-15: residual 2e-3)."""
+    with pytest.raises(GaitSolveFailure, match="no periodic gait with a 0.2 m/s landing"):
         controlled(fast_gait, 0.2, None, 0.01, (0.006, 0.008))
 
 
@@ -713,3 +716,43 @@ def test_a_loop_whose_hops_fail_at_the_solve_end_is_refused_not_raised(monkeypat
         stabilize.stabilizing_feedback(gait, ControlOptions(stabilize=True))
     # the configured 0.1 m/s landing and then every fallback were tried
     assert sorted(set(tried)) == sorted({0.1, *stabilize.LANDING_FALLBACKS})
+
+
+def test_a_window_loop_whose_nominal_hop_drops_its_window_is_refused(window_loop, monkeypatch):
+    """The planned landing's first fallback, where no windowed plan lands as asked, is the
+    plain planned landing (the window dropped): it lands at the asked velocity, so the check of
+    the loop's nominal hop must see the dropped window itself (forced here: every planned
+    landing drops it) and refuse the loop."""
+    from slipgait.analysis import stabilize
+    from slipgait.hybrid.engine import Engine
+
+    loop, _ = window_loop
+    landing = Engine.planned_landing
+
+    def dropping(self, problem, q, dq, t0):
+        plain = replace(problem, profile=replace(problem.profile, landing_window=0.0))
+        return landing(self, plain, q, dq, t0)
+
+    stabilize._check_lands_at_plan_end(loop, loop.landing_speed)  # as found: windowed, passes
+    monkeypatch.setattr(Engine, "planned_landing", dropping)
+    with pytest.raises(GaitSolveFailure, match="falls back \\(without the window"):
+        stabilize._check_lands_at_plan_end(loop, loop.landing_speed)
+
+
+def test_window_rates_move_the_foot_and_keep_the_momentum():
+    """The landing window's compiled rate solve (control.flight._window_rates, numba) against
+    the chain's own kinematics (models.chain: com_velocity, angular_momentum_about_com, an
+    independent numpy implementation tested against sympy): the CoM moves relative to the foot
+    at v_c - v_f and the angular momentum about the CoM is L, at random postures.  1e-12:
+    round-off of a 3 x 3 solve with O(1) entries and rates of O(10) rad/s."""
+    from slipgait.control.flight import _window_rates
+
+    chain = default_config().problem.chain
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        q = rng.uniform(-0.8, 0.8, 3)
+        vc, vf = rng.normal(0.0, 1.0, 2), rng.normal(0.0, 1.0, 2)
+        mom = float(rng.normal(0.0, 0.02))
+        dq = _window_rates(chain, q, vc, vf, mom)
+        np.testing.assert_allclose(chain.com_velocity(q, dq), vc - vf, atol=1e-12)
+        assert abs(chain.angular_momentum_about_com(q, dq) - mom) < 1e-12

@@ -421,7 +421,7 @@ def controlled(
         # again, a map in pieces); lift it at the solve's end point and solve again from there
         try:
             lifted = _window_lifted(gait, raw.x[: 2 * n], target_of(raw.x), inputs_of(raw.x))
-        except SimulationFailure:  # the nominal hop at the end point fails: no fixed point
+        except GaitSolveFailure:  # the nominal hop at the end point fails: no fixed point
             err = np.inf
             break
         if lifted.problem.profile == gait.problem.profile and err <= 1e-9:
@@ -472,9 +472,18 @@ def _window_lifted(gait: PeriodicGait, x, target, base: dict) -> PeriodicGait:
     st = stance_layout(gait.problem.chain.n)
     for _ in range(WINDOW_LIFT_ROUNDS):
         problem = _adjusted_problem(gait, x, target, base, {})
-        stance, _ = engine.stance(problem)
-        y = stance.final_state
-        planned = engine.planned_landing(problem, y[st.q], y[st.dq], 0.0)
+        try:
+            stance, _ = engine.stance(problem)
+            y = stance.final_state
+            planned = engine.planned_landing(problem, y[st.q], y[st.dq], 0.0)
+        except SimulationFailure as exc:  # no hop there: no loop (the caller's fallbacks)
+            raise GaitSolveFailure(
+                f"no periodic gait with a landing window: the hop at the loop's state fails "
+                f"({exc.kind})",
+                np.asarray(x, dtype=float),
+                np.inf,
+                0,
+            ) from None
         if planned.profile == gait.problem.profile or planned.profile.landing_window == 0.0:
             break  # nothing lifted, or no plan landed as asked (the fallback has no window)
         gait = replace(gait, problem=replace(gait.problem, profile=planned.profile))
@@ -504,14 +513,17 @@ def _check_lands_at_plan_end(
         # a windowed loop whose planned landing fell back to the unadjusted plan lands at rest,
         # not as planned: a fixed point of another loop (measured 2026-12-15 at 1.0 m/s with a
         # 6 mm window and a 0.2 m/s landing: the solver stopped at the gait's own state, every
-        # one of its 35 landings fallen back, impact 0)
+        # one of its 35 landings fallen back, impact 0); one that fell back to the plain
+        # planned landing has dropped its window: a loop without it
         miss = np.asarray(hop.next_touchdown["foot_velocity"]) - (
             loop.base["landing_vx"], -loop.base["landing_vy"],
         )  # fmt: skip
-        if float(np.max(np.abs(miss))) > LANDING_FALLBACK_MISS:
+        windowed = hop.flight.model.profile.window_start > 0.0
+        if float(np.max(np.abs(miss))) > LANDING_FALLBACK_MISS or not windowed:
             raise GaitSolveFailure(
                 f"no periodic gait with a {landing:g} m/s landing and a landing window: its "
-                f"planned landing misses the landing velocity by {np.max(np.abs(miss)):.3g} m/s",
+                f"planned landing falls back ({'with' if windowed else 'without'} the window; "
+                f"the landing velocity missed by {np.max(np.abs(miss)):.3g} m/s)",
                 loop.nominal,
                 0.0,
                 0,

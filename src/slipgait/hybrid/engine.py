@@ -159,11 +159,18 @@ def _lifted_profile(chain, profile, plan, tau: float, lift: float):
     dq = lift * g / (g @ g) / weight
     if np.max(np.abs(dq)) > LIFT_LIMIT:
         return None
+    early = np.asarray(profile.early, dtype=float) + dq
+    late = np.asarray(profile.late, dtype=float) + dq
+    if np.max(np.abs(np.concatenate((early, late)))) > math.pi:
+        # lifts that add up past the offsets' range ([flight] early_offset, late_offset):
+        # no such swing (a ConfigError escaped a windowed loop's design here, measured
+        # 2026-12-15: a 4 mm window with a 0.35 m/s landing at the default gait)
+        return None
     return replace(
         profile,
         kind="quintic",
-        early=tuple(float(a + b) for a, b in zip(profile.early, dq, strict=True)),
-        late=tuple(float(a + b) for a, b in zip(profile.late, dq, strict=True)),
+        early=tuple(float(v) for v in early),
+        late=tuple(float(v) for v in late),
     )
 
 
@@ -620,22 +627,32 @@ class Engine(ABC):
                 self._landing_jacobian, self._landing_z = jac, best[1]
             return best
 
-        profile = problem.profile
-        best = solve(profile)
-        rounds = WINDOW_CLEARANCE_ROUNDS if profile.landing_window > 0.0 else CLEARANCE_ROUNDS
-        for _ in range(rounds):
-            dip, tau, plan = best[3]
-            if best[0] > LANDING_FALLBACK_MISS or dip <= CLEARANCE_ROUNDOFF:
-                break
-            # the foot passes through the ground before the plan ends: lift it there with the
-            # quintic's offsets (module control.flight) and solve again
-            lifted = _lifted_profile(problem.chain, profile, plan, tau, dip + CLEARANCE_MARGIN)
-            if lifted is None:
-                break
-            trial_best = solve(lifted)
-            if trial_best[0] > LANDING_FALLBACK_MISS:
-                break
-            profile, best = lifted, trial_best
+        def lifted_solve(profile):
+            best = solve(profile)
+            rounds = WINDOW_CLEARANCE_ROUNDS if profile.landing_window > 0.0 else CLEARANCE_ROUNDS
+            for _ in range(rounds):
+                dip, tau, plan = best[3]
+                if best[0] > LANDING_FALLBACK_MISS or dip <= CLEARANCE_ROUNDOFF:
+                    break
+                # the foot passes through the ground before the plan ends: lift it there with
+                # the quintic's offsets (module control.flight) and solve again
+                lifted = _lifted_profile(problem.chain, profile, plan, tau, dip + CLEARANCE_MARGIN)
+                if lifted is None:
+                    break
+                trial_best = solve(lifted)
+                if trial_best[0] > LANDING_FALLBACK_MISS:
+                    break
+                profile, best = lifted, trial_best
+            return best, profile
+
+        best, profile = lifted_solve(problem.profile)
+        if best[0] > LANDING_FALLBACK_MISS and problem.profile.landing_window > 0.0:
+            # no windowed plan lands as asked (far from the gait: a large flight-time or rate
+            # correction squeezes the swing before the window): the plain planned landing, the
+            # window dropped (measured 2026-12-15 at 1.0 m/s, +10 % of dtheta1 at touchdown:
+            # the windowed solve missed by 8 mm, the unadjusted plan landed 25 ms late and the
+            # next stance had no flight; the plain landing lands at the plan's end)
+            best, profile = lifted_solve(replace(problem.profile, landing_window=0.0))
         if best[0] > LANDING_FALLBACK_MISS:
             # no plan lands the foot as asked: fly the unadjusted plan, and let the foot land
             # where it meets the ground (the hop goes on; its impact is larger)

@@ -17,6 +17,7 @@ import numpy as np
 from slipgait.analysis.periodic import (
     EQ11_LABELS,
     GAIT_VARIABLES,
+    GaitSolveFailure,
     find_periodic_gait,
     floquet_multipliers,
     return_map,
@@ -173,7 +174,14 @@ def scheduled_feedback(config, schedule, loop0, fb0, design=feedback_for, rate=R
     previous = None
     for v in sorted(grid, key=lambda v: abs(v - schedule[0][0])):  # outward: a continuous branch
         gait = find_gait(base=config.problem, request=replace(config.request, speed=float(v)))
-        previous, table[float(v)] = design(gait, config.control, previous)
+        try:
+            previous, table[float(v)] = design(gait, config.control, previous)
+        except GaitSolveFailure:
+            # the branch continued from the neighbour has no loop here: the loop of the gait
+            # itself (measured 2026-12-15 with the landing window of benchmarks/sustained.py:
+            # continued from 0.9 m/s the 0.95 m/s loop stops at residual 0.2, its torso
+            # leaning on to 0.93 rad; designed afresh it is found, torso 0.74 rad)
+            previous, table[float(v)] = design(gait, config.control, None)
     keys = np.array(sorted(table))
 
     def at(k: int):
