@@ -2,6 +2,7 @@
 machine with the compiled engine).
 
 Run:  .venv/bin/python benchmarks/bench_sustained.py [--hops 1000] [--rounds 3] [--json FILE]
+      [--landing-window]
 
 At the default gait, with the planned landing and the LQR feedback of ``slipgait hop
 --stabilize`` (``[control]`` defaults, designed once before the clock starts), ``--hops``
@@ -13,6 +14,8 @@ process (on a shared machine the wall time counts the other processes' share of 
 One warm-up hop first, so that the numba kernels are loaded (compiled on the first run after a
 source change) outside the clock.
 A failure of any round is reported (and the exit status is 1).
+``--landing-window``: the same loop with ``benchmarks/sustained.py``'s ``LANDING_WINDOW``
+options (the landing window of the blind steps) instead of the defaults.
 """
 
 from __future__ import annotations
@@ -44,10 +47,16 @@ def main() -> int:
     ap.add_argument("--hops", type=int, default=1000)
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--json", default=None)
+    ap.add_argument("--landing-window", action="store_true", help="sustained.LANDING_WINDOW")
     args = ap.parse_args()
     config = default_config()
     gait = find_periodic_gait(config.problem)
-    loop, fb = feedback_for(gait, ControlOptions())
+    control = ControlOptions()
+    if args.landing_window:
+        from sustained import LANDING_WINDOW
+
+        control = ControlOptions(stabilize=True, **LANDING_WINDOW)
+    loop, fb = feedback_for(gait, control)
     problem = replace(
         loop.gait.problem, flight_time=None, touchdown=TouchdownState.from_vector(loop.nominal)
     )
@@ -69,6 +78,8 @@ def main() -> int:
         "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores "
         f"(load average {os.getloadavg()[0]:.1f} at the end)",
         "engine": problem.options.engine,
+        "landing_window": bool(args.landing_window),
+        "control": {k: getattr(control, k) for k in ("landing_window", "landing_speed", "far_rho")},
         "hops": args.hops,
         "rounds_s": times,
         "median_s": median,

@@ -29,9 +29,9 @@ LQR feedback of ``slipgait hop --stabilize`` (``[control]`` defaults):
 
 The README's "Sustained hopping" numbers come from this script (its JSON output).
 ``--landing-window`` runs the same with :data:`LANDING_WINDOW`'s ``[control]`` options (the
-landing window, a 0.4 m/s landing, the nominal stance after a surprising touchdown) instead
-of the defaults, at 1.0 m/s with :data:`LANDING_WINDOW_FAST`'s (the speed schedule stays on
-the defaults).
+landing window, a 0.4 m/s landing, the nominal stance after a surprising touchdown, the
+target thigh solved with the fixed point) instead of the defaults, at every gait and in the
+speed schedule.
 """
 
 from __future__ import annotations
@@ -61,23 +61,16 @@ from slipgait.simulation.hop import Disturbances, simulate_hops_until_failure
 LABELS = ("theta1", "theta2", "theta3", "dtheta1", "dtheta2", "dtheta3")
 
 LANDING_WINDOW = {
-    "landing_window": 0.008,
+    "landing_window": 0.004,
     "landing_speed": 0.4,
     "surprise_time": 0.002,
-    "far_rho": 1e4,
-}
-"""``[control]`` options of the landing-window loop measured for blind steps (2026-12-15)."""
-LANDING_WINDOW_FAST = {
-    **LANDING_WINDOW,
-    "landing_window": 0.006,
-    "landing_speed": 0.3,
+    "far_rho": 3000.0,
     "window_free_thigh": True,
 }
-"""The same for the 1.0 m/s gait, where the 8 mm, 0.4 m/s loop has no fixed point: a 6 mm
-window, a 0.3 m/s landing, the target thigh solved with the fixed point (2026-12-15; on the
-default gait this setting loses the blind +5 mm step)."""
-CONTROL_AT: dict = {}
-"""Per gait label, options that replace :data:`CONTROL` (``--landing-window``: 1.0 m/s)."""
+"""``[control]`` options of the landing-window loop, one setting for every gait (chosen
+2026-12-15 from ``benchmarks/window_sweep.py``'s grid, docs/window_sweep.json: the one of
+its settings that recovered the blind +-5 mm steps and all six +-10 % rate perturbations at
+the default gait, 0.5 and 1.0 m/s)."""
 CONTROL = ControlOptions()
 """The loop's options (``--landing-window`` replaces them)."""
 
@@ -182,10 +175,10 @@ def measure_clearance_gait(gait, clearance: float = 0.012) -> dict:
 
 
 def measure_schedule(text: str = "0.2:20,1.0:40,0.2:20") -> dict:
-    """The speed schedule as ``slipgait hop --speed-schedule`` runs it."""
+    """The speed schedule as ``slipgait hop --speed-schedule`` runs it (with :data:`CONTROL`)."""
     schedule = parse_schedule(text)
     config = default_config()
-    config = replace(config, request=replace(config.request, speed=schedule[0][0]))
+    config = replace(config, request=replace(config.request, speed=schedule[0][0]), control=CONTROL)
     gait = find_gait(base=config.problem, request=config.request)
     loop, fb = feedback_for(gait, config.control)
     at = scheduled_feedback(config, schedule, loop, fb)
@@ -215,7 +208,7 @@ def measure_schedule(text: str = "0.2:20,1.0:40,0.2:20") -> dict:
 
 
 def measure_gait(label, gait, quick: bool) -> dict:
-    loop, fb = feedback_for(gait, CONTROL_AT.get(label, CONTROL))
+    loop, fb = feedback_for(gait, CONTROL)
     out = {
         "label": label,
         "speed_m_s": float(gait.metrics["speed"]) if gait.metrics else None,
@@ -275,7 +268,6 @@ def main() -> int:
     global CONTROL
     if args.landing_window:
         CONTROL = ControlOptions(stabilize=True, **LANDING_WINDOW)
-        CONTROL_AT["1.0 m/s"] = ControlOptions(stabilize=True, **LANDING_WINDOW_FAST)
     gaits = [
         ("default gait", find_periodic_gait(default_config().problem)),
         ("0.5 m/s", find_gait(speed=0.5)),
@@ -321,9 +313,6 @@ def main() -> int:
         "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
         "quick": args.quick,
         "control": {k: getattr(CONTROL, k) for k in LANDING_WINDOW},
-        "control_at": {
-            key: {k: getattr(c, k) for k in LANDING_WINDOW_FAST} for key, c in CONTROL_AT.items()
-        },
         "gaits": results,
         "default_speed_more_clearance": clearance,
         "speed_schedule": schedule,

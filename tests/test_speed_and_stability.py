@@ -559,8 +559,15 @@ def test_a_blind_step_up_meets_the_slow_end_of_the_default_swing(default_loop):
 
 
 # ------------------------------------------------------------------ the landing window
-WINDOW = {"landing_window": 0.008, "landing_speed": 0.4, "surprise_time": 0.002, "far_rho": 10000.0}
-"""The landing-window loop measured for blind steps (README "Sustained hopping")."""
+WINDOW = {
+    "landing_window": 0.004,
+    "landing_speed": 0.4,
+    "surprise_time": 0.002,
+    "far_rho": 3000.0,
+    "window_free_thigh": True,
+}
+"""The landing-window setting measured for blind steps at every gait (README "Sustained
+hopping"; benchmarks/sustained.py's LANDING_WINDOW)."""
 
 
 @pytest.fixture(scope="module")
@@ -569,6 +576,13 @@ def window_loop():
 
     gait = find_periodic_gait(default_config().problem)
     return stabilizing_feedback(gait, ControlOptions(stabilize=True, **WINDOW))
+
+
+@pytest.fixture(scope="module")
+def fast_window_loop(fast_gait):
+    from slipgait.analysis.stabilize import stabilizing_feedback
+
+    return stabilizing_feedback(fast_gait, ControlOptions(stabilize=True, **WINDOW))
 
 
 def test_landing_window_descends_steadily_on_both_engines():
@@ -604,20 +618,57 @@ def test_landing_window_descends_steadily_on_both_engines():
     np.testing.assert_allclose(tds[0], tds[1], atol=1e-7)
 
 
+@pytest.mark.parametrize("which", ["default", "1.0 m/s"])
 @pytest.mark.parametrize("height", [0.005, -0.005])
-def test_a_blind_step_is_recovered_with_the_landing_window(window_loop, height):
-    """Issue 12's blind +-5 mm step at the default gait, with the landing window and the
-    nominal stance after a surprising touchdown (README "Sustained hopping"): the foot meets
-    the step inside the window (about 12.5 ms from the plan's end, not 31 ms early as
-    without it), the loop completes 30 hops and ends within 1e-3 of its fixed point (the bar
-    as benchmarks/sustained.py judges it)."""
-    loop, fb = window_loop
+def test_a_blind_step_is_recovered_with_the_landing_window(window_loop, fast_window_loop, which,
+                                                           height):  # fmt: skip
+    """Issue 12's blind +-5 mm step, at the default gait and at 1.0 m/s with one window
+    setting (README "Sustained hopping"): the foot meets the step on its steady 0.4 m/s
+    descent, about 12.5 ms from the plan's end (not 31 ms early as without the window; 5 mm
+    at 0.4 m/s), the loop completes 30 hops and ends within 1e-3 of its fixed point (the bar
+    as benchmarks/sustained.py judges it).  Measured 2026-12-15: -12.7 / +11.7 ms at the
+    default gait, -12.3 / +13.2 ms at 1.0 m/s; final deviations 2e-11 to 8e-9."""
+    loop, fb = window_loop if which == "default" else fast_window_loop
     records, failure, step_hop = _blind_step(loop, fb, height)
     assert failure is None and len(records) == 30
     off = step_hop.residual["touchdown_time_minus_plan_s"]
-    # the window reaches 8 mm up and 8 mm down: a 5 mm step is met 12.5 ms off at 0.4 m/s
+    # 12.5 ms, 2 ms for the path's fit and the CoM's fall past the plan's end
     assert abs(abs(off) - 0.0125) < 2e-3 and np.sign(off) == -np.sign(height)
-    assert records[4]["deviation"] > 0.3  # a real disturbance (measured 1.2 and 0.9)
+    assert records[4]["deviation"] > 0.3  # a real disturbance (measured 0.39-1.2)
+    assert records[-1]["deviation"] < 1e-3
+
+
+def test_the_fast_window_loop_solves_the_target_thigh(fast_gait, fast_window_loop):
+    """At 1.0 m/s the window loop exists only with the target thigh a free variable of its
+    fixed point (without it the solve stops at residual 4e-3 to 2e-2, measured 2026-12-15):
+    the target thigh moves off the gait's touchdown angle (measured +0.112 rad); the loop
+    lands as planned (0.4 m/s, in the 4 mm window) and meets issue 12's multiplier bar."""
+    loop, fb = fast_window_loop
+    assert loop.landing_speed == 0.4 and loop.gait.problem.profile.landing_window == 0.004
+    assert abs(loop.target[1] - fast_gait.touchdown.vector[1]) > 1e-2
+    assert np.max(np.abs(fb.closed_loop)) <= 0.5  # measured 0.208
+
+
+def test_a_window_hop_far_from_the_gait_falls_back_to_the_plain_planned_landing(
+    fast_window_loop,
+):
+    """+10 % of dtheta1 at 1.0 m/s: no windowed plan of the first hop lands as asked (the
+    solve misses by 8 mm, measured 2026-12-15), so the planned landing drops the window and
+    plans the plain landing: the foot still lands at the plan's end (before, the unadjusted
+    plan landed it 25 ms late and the next stance had no flight), and the loop recovers."""
+    loop, fb = fast_window_loop
+    x = loop.nominal.copy()
+    x[3] *= 1.1
+    problem = replace(loop.gait.problem, flight_time=None, touchdown=TouchdownState.from_vector(x))
+    records = []
+    kept, failure = simulate_hops_until_failure(
+        problem, 30, feedback=fb, on_hop=lambda k, h, r: records.append(r),
+        keep=lambda k: k == 0,
+    )  # fmt: skip
+    assert failure is None and len(records) == 30
+    first = kept[0]
+    assert first.plan.window_start == 0.0  # the window dropped
+    assert abs(first.residual["touchdown_time_minus_plan_s"]) < 1e-9  # lands where planned
     assert records[-1]["deviation"] < 1e-3
 
 
@@ -664,32 +715,6 @@ def test_a_window_loop_whose_landing_falls_back_is_refused(fast_gait):
     of any fixed point (measured 2026-12-15: residual 2e-3)."""
     with pytest.raises(GaitSolveFailure, match="no periodic gait with a 0.2 m/s landing"):
         controlled(fast_gait, 0.2, None, 0.01, (0.006, 0.008))
-
-
-WINDOW_FAST = {**WINDOW, "landing_window": 0.006, "landing_speed": 0.3, "window_free_thigh": True}
-"""The landing-window loop at 1.0 m/s: a 6 mm window, a 0.3 m/s landing, the target thigh
-solved with the fixed point (``[control] window_free_thigh``)."""
-
-
-def test_a_blind_step_up_is_recovered_at_one_metre_per_second_with_the_window(fast_gait):
-    """With the target thigh a free variable of the fixed point the 1.0 m/s window loop
-    exists (without it none: the solve stops at residual 4e-3 to 2e-2) and recovers a +5 mm
-    step met blind: the foot meets it 16 ms before the plan's end, in the window (measured
-    2026-12-15: -16.1 ms; 30 hops, final deviation 1.4e-6).  The -5 mm step is not recovered
-    by this loop (README)."""
-    from slipgait.analysis.stabilize import stabilizing_feedback
-
-    loop, fb = stabilizing_feedback(fast_gait, ControlOptions(stabilize=True, **WINDOW_FAST))
-    assert loop.landing_speed == 0.3 and loop.gait.problem.profile.landing_window == 0.006
-    # the thigh's target moved off the gait's touchdown angle (measured +0.012 rad)
-    assert abs(loop.target[1] - fast_gait.touchdown.vector[1]) > 1e-3
-    assert np.max(np.abs(fb.closed_loop)) <= 0.5  # issue 12's bar (measured 0.186)
-    records, failure, step_hop = _blind_step(loop, fb, 0.005)
-    assert failure is None and len(records) == 30
-    off = step_hop.residual["touchdown_time_minus_plan_s"]
-    # 5 mm of a 6 mm window at 0.3 m/s: 16.7 ms early; 2 ms for the path's fit
-    assert abs(off + 0.0167) < 2e-3
-    assert records[-1]["deviation"] < 1e-3  # sustained.py's bar
 
 
 def test_a_loop_whose_hops_fail_at_the_solve_end_is_refused_not_raised(monkeypatch):
