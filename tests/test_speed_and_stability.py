@@ -781,3 +781,22 @@ def test_window_rates_move_the_foot_and_keep_the_momentum():
         dq = _window_rates(chain, q, vc, vf, mom)
         np.testing.assert_allclose(chain.com_velocity(q, dq), vc - vf, atol=1e-12)
         assert abs(chain.angular_momentum_about_com(q, dq) - mom) < 1e-12
+
+
+def test_the_window_loop_map_is_smooth_for_both_signs():
+    """A landing-window loop's hop-to-hop map near its fixed point must not jump: at 0.5 m/s
+    (the one setting, 4 mm window) +-1e-3 rad/s of dtheta1 give deviations after one hop
+    within 20 % of each other (measured 2026-12-15: 1.95e-4 and 1.92e-4).  Before
+    engine.WINDOW_DIP_TOLERANCE the nominal swing touched the window's start and the
+    negative sign dipped 5 micrometres below it, lifted the swing 12 times and deviated by
+    0.34 after one hop."""
+    from slipgait.analysis.stabilize import stabilizing_feedback
+
+    loop, fb = stabilizing_feedback(find_gait(speed=0.5), ControlOptions(stabilize=True, **WINDOW))
+    after = []
+    for sign in (1.0, -1.0):
+        dx = np.zeros(6)
+        dx[3] = sign * 1e-3
+        after.append(_deviations(loop, fb, dx, 2)[1])
+    assert after[0] < 1e-3 and after[1] < 1e-3  # both contract (measured ~0.19 per hop)
+    assert abs(after[0] - after[1]) < 0.2 * max(after)

@@ -75,6 +75,13 @@ its first segment squeezes the swing into T_w and matches the window's accelerat
 a lift raises the foot less than :func:`_lifted_profile`'s first-order estimate; measured
 2026-12-15 at the 1.0 m/s gait's nominal hop (windows 5-8 mm, landings 0.2-0.4 m/s): after 3
 rounds the foot still dipped 1.1-5.0 mm through the ground mid-swing, after 12 it cleared."""
+WINDOW_DIP_TOLERANCE = 0.25
+"""Fraction of a landing window's height by which its swing may pass below the window's start
+before the window without a lift (:meth:`Engine.planned_landing`).  Without it (any dip
+above round-off lifted) the window loop's nominal swing touched that line, so that a
+perturbation of one sign lifted the swing and the other did not: measured 2026-12-15 at
+0.5 m/s with a 4 mm window, -1e-3 rad/s of dtheta1 dipped 5 micrometres below it, 12 lifts of
+2 mm followed, and the deviation after one hop was 0.34 (the +1e-3 one: 2e-4)."""
 CLEARANCE_SAMPLES = 64
 """Instants of the flight at which a planned landing checks the foot's clearance."""
 CLEARANCE_ROUNDOFF = 1e-9
@@ -569,17 +576,21 @@ class Engine(ABC):
             # landing ground (``planned_ground_height``) after it (a step's edge lies under the
             # swing's apex); with no step, the takeoff ground throughout
             ground = np.where(np.arange(ts.size) < np.argmax(heights), 0.0, landing_height)
+            dips = ground - heights
             if plan.window_start > 0.0:
                 # a landing window: once the swing has risen above the window's start, it stays
                 # above it until the window (a blind step up to that height meets the foot in
-                # the window, not in a low forward sweep)
+                # the window, not in a low forward sweep), to within WINDOW_DIP_TOLERANCE of
+                # the window's height: that line is no ground, and a lift for a dip of
+                # micrometres made the map jump (module constant)
                 need = landing_height + profile.landing_window
                 risen = heights >= need
                 if risen.any():
                     later = (np.arange(ts.size) > np.argmax(risen)) & (ts < plan.window_start)
-                    ground = np.where(later, np.maximum(ground, need), ground)
-            i = int(np.argmax(ground - heights))
-            dip = (float(ground[i] - heights[i]), float(ts[i]), plan)
+                    slack = WINDOW_DIP_TOLERANCE * profile.landing_window
+                    dips = np.where(later, np.maximum(dips, need - slack - heights), dips)
+            i = int(np.argmax(dips))
+            dip = (float(dips[i]), float(ts[i]), plan)
             miss_height = y[FLIGHT.foot][1] - landing_height
             return np.concatenate(([miss_height], y[FLIGHT.foot_v] - v)), dip
 
