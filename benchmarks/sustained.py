@@ -51,7 +51,7 @@ import numpy as np
 from slipgait.analysis.basin import largest_recovered, slice_2d
 from slipgait.analysis.gaits import GaitRequest, gait_metrics_of
 from slipgait.analysis.library import find_gait
-from slipgait.analysis.periodic import find_periodic_gait
+from slipgait.analysis.periodic import GaitSolveFailure, find_periodic_gait
 from slipgait.analysis.stabilize import ControlOptions
 from slipgait.hybrid.problem import TouchdownState
 from slipgait.io.config import default_config
@@ -164,7 +164,15 @@ def measure_clearance_gait(gait, clearance: float = 0.012) -> dict:
     """The +-5 mm steps on a gait of the default gait's speed with more swing clearance."""
     speed = float(gait.metrics["speed"])
     g = find_gait(request=GaitRequest(speed=speed, clearance=clearance))
-    loop, fb = feedback_for(g, CONTROL)
+    try:
+        loop, fb = feedback_for(g, CONTROL)
+    except GaitSolveFailure as exc:  # no loop with these options (the landing window's)
+        return {
+            "speed_m_s": float(g.metrics["speed"]),
+            "clearance_required_m": clearance,
+            "loop": False,
+            "failure": str(exc),
+        }
     return {
         "speed_m_s": float(g.metrics["speed"]),
         "clearance_required_m": clearance,
