@@ -770,7 +770,7 @@ def test_window_rates_move_the_foot_and_keep_the_momentum():
     independent numpy implementation tested against sympy): the CoM moves relative to the foot
     at v_c - v_f and the angular momentum about the CoM is L, at random postures.  1e-12:
     round-off of a 3 x 3 solve with O(1) entries and rates of O(10) rad/s."""
-    from slipgait.control.flight import _window_rates
+    from slipgait.control.flight import _window_matrix, _window_rates
 
     chain = default_config().problem.chain
     rng = np.random.default_rng(3)
@@ -781,6 +781,11 @@ def test_window_rates_move_the_foot_and_keep_the_momentum():
         dq = _window_rates(chain, q, vc, vf, mom)
         np.testing.assert_allclose(chain.com_velocity(q, dq), vc - vf, atol=1e-12)
         assert abs(chain.angular_momentum_about_com(q, dq) - mom) < 1e-12
+        # the matrix itself, as the window's plan evaluates the takeoff's CoM velocity and
+        # momentum with it
+        rows = _window_matrix(chain.length, chain.d, chain.m, chain.inertia, q) @ dq
+        np.testing.assert_allclose(rows[:2], chain.com_velocity(q, dq), atol=1e-13)
+        assert abs(rows[2] - chain.angular_momentum_about_com(q, dq)) < 1e-13
 
 
 def test_the_window_loop_map_is_smooth_for_both_signs():

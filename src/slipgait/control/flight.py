@@ -260,8 +260,14 @@ class PolynomialProfile:
         return _horner(a, tau)
 
 
+_jit = jit(nogil=True)
+
+
+@_jit
 def _horner(a: np.ndarray, tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(q, q', q'') of the polynomials with power-basis coefficients ``a`` (rows per joint)."""
+    """(q, q', q'') of the polynomials with power-basis coefficients ``a`` (rows per joint).
+    Compiled (numba; the same operations in the same order, no fused multiply-adds): the
+    landing window's plan evaluates its segments here a few thousand times a second."""
     q = np.zeros(a.shape[0])
     dq = np.zeros(a.shape[0])
     ddq = np.zeros(a.shape[0])
@@ -394,18 +400,16 @@ def _window_rates(chain: PlanarChain, q, com_velocity, foot_velocity, momentum) 
     )  # fmt: skip
 
 
-_jit = jit(nogil=True)
-
-
 @_jit
-def _window_rates_kernel(length, d, mass, inertia, q, vx, vy, momentum):
-    """:func:`_window_rates` on the chain's arrays (``v = v_c - v_f``).  With the link CoMs'
-    Jacobians ``J_i[:, j] = G_ij (cos q_j, -sin q_j)`` (lever ``G_ij`` = l_j below link i,
-    d_i on it, 0 above; the angles from the vertical, the link CoMs at ``sum_j G_ij (sin q_j,
-    cos q_j)`` from the foot), ``J_c = sum_i m_i J_i / M`` and ``A_j = sum_i m_i (p_i x (J_i -
-    J_c)[:, j]) - I_j`` (p_i about the CoM): the ``angular_momentum_about_com`` of the chain,
-    written as its matrix.  Compiled (numba) because the planned landing integrates the
-    window's path ~15 times per hop, ~60 solves each: in numpy it was 89 % of a windowed
+def _window_matrix(length, d, mass, inertia, q):
+    """The rows ``[J_c; A]`` (3 x n) of the chain at posture ``q``: the CoM's velocity relative
+    to the foot ``J_c q'`` and the angular momentum about the CoM ``A q'``.  With the link
+    CoMs' Jacobians ``J_i[:, j] = G_ij (cos q_j, -sin q_j)`` (lever ``G_ij`` = l_j below link
+    i, d_i on it, 0 above; the angles from the vertical, the link CoMs at ``sum_j G_ij (sin
+    q_j, cos q_j)`` from the foot), ``J_c = sum_i m_i J_i / M`` and ``A_j = sum_i m_i (p_i x
+    (J_i - J_c)[:, j]) - I_j`` (p_i about the CoM): the ``angular_momentum_about_com`` of the
+    chain, written as its matrix.  Compiled (numba) because the planned landing integrates
+    the window's path ~5 times per hop, ~60 solves each: in numpy it was 89 % of a windowed
     hop's time (measured 2026-12-15)."""
     n = q.size
     c = np.cos(q)
@@ -445,11 +449,44 @@ def _window_rates_kernel(length, d, mass, inertia, q, vx, vy, momentum):
             jy = -lever[i, j] * s[j] - jcy[j]
             a += mass[i] * ((px[i] - cx) * jy - (py[i] - cy) * jx)
         m[2, j] = a
-    b = np.empty(3)
-    b[0] = vx
-    b[1] = vy
-    b[2] = momentum
-    return np.linalg.solve(m, b)
+    return m
+
+
+@_jit
+def _window_rates_kernel(length, d, mass, inertia, q, vx, vy, momentum):
+    """:func:`_window_rates` on the chain's arrays (``v = v_c - v_f``): the 3 x 3 solve of
+    :func:`_window_matrix`."""
+    m = _window_matrix(length, d, mass, inertia, q)
+    if q.size != 3:
+        b = np.empty(3)
+        b[0] = vx
+        b[1] = vy
+        b[2] = momentum
+        return np.linalg.solve(m, b)
+    # three links (the synchronization controller's): Cramer's rule, a quarter of the cost
+    # of the LAPACK call from numba; the matrix is well conditioned away from the singular
+    # postures the stance already refuses (tested against the chain's kinematics to 1e-12)
+    c00 = m[1, 1] * m[2, 2] - m[1, 2] * m[2, 1]
+    c01 = m[1, 2] * m[2, 0] - m[1, 0] * m[2, 2]
+    c02 = m[1, 0] * m[2, 1] - m[1, 1] * m[2, 0]
+    det = m[0, 0] * c00 + m[0, 1] * c01 + m[0, 2] * c02
+    out = np.empty(3)
+    out[0] = (
+        vx * c00
+        + m[0, 1] * (m[1, 2] * momentum - vy * m[2, 2])
+        + m[0, 2] * (vy * m[2, 1] - m[1, 1] * momentum)
+    ) / det
+    out[1] = (
+        m[0, 0] * (vy * m[2, 2] - m[1, 2] * momentum)
+        + vx * c01
+        + m[0, 2] * (m[1, 0] * momentum - vy * m[2, 0])
+    ) / det
+    out[2] = (
+        m[0, 0] * (m[1, 1] * momentum - vy * m[2, 1])
+        + m[0, 1] * (vy * m[2, 0] - m[1, 0] * momentum)
+        + vx * c02
+    ) / det
+    return out
 
 
 @_jit
@@ -537,8 +574,11 @@ def landing_window_plan(
         return None
     q = np.asarray(q, dtype=float)
     dq = np.asarray(dq, dtype=float)
-    vc0 = chain.com_velocity(q, dq)  # CoM velocity relative to the foot at rest: ground frame
-    mom = chain.angular_momentum_about_com(q, dq)
+    # the CoM's velocity relative to the foot at rest (ground frame) and the angular momentum
+    # about the CoM at takeoff: the window's matrix times q' (chain.com_velocity and
+    # chain.angular_momentum_about_com, a tenth of their cost; tested against them)
+    vc0x, vc0y, mom = _window_matrix(chain.length, chain.d, chain.m, chain.inertia, q) @ dq
+    vc0 = np.array([vc0x, vc0y])
     g = chain.gravity
 
     def rates(tau, qq):
@@ -581,7 +621,7 @@ def landing_window_plan(
         first[:, power] += factor * c / tw**power
     # + c0 s^2 (1 - s)^3 = c0 (s^2 - 3 s^3 + 3 s^4 - s^5): acceleration 2 c0 / T_w^2 at s = 0,
     # none at s = 1: the takeoff's acceleration stays the plan's (the foot lifts as planned)
-    c0 = 0.5 * (plan._polynomial(0.0)[2] - _horner(first, 0.0)[2]) * tw * tw
+    c0 = 0.5 * (plan._polynomial(0.0)[2] - 2.0 * first[:, 2]) * tw * tw  # q''(0) = 2 a_2
     for power, factor in ((2, 1.0), (3, -3.0), (4, 3.0), (5, -1.0)):
         first[:, power] += factor * c0 / tw**power
     # the window: a quintic in sigma = tau - T_w
