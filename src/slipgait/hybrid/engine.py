@@ -541,8 +541,9 @@ class Engine(ABC):
         1.0 m/s loop: 8 flight integrations per hop instead of 14 (the chord method with a
         fixed Jacobian converged by a factor ~15 per step and used all 8 iterations).  Where
         it does not converge (far from the gait) the best iterate is flown if it misses by
-        less than :data:`LANDING_FALLBACK_MISS`, the unadjusted plan otherwise; the foot then
-        lands where it meets the ground, as a robot's would."""
+        less than :data:`LANDING_FALLBACK_MISS`; with a landing window, the plain planned
+        landing (the window dropped for this hop) is tried next; the unadjusted plan
+        otherwise, and the foot then lands where it meets the ground, as a robot's would."""
         n = problem.chain.n
         target = problem.flight_target
         v = np.array([problem.landing_vx, -float(problem.landing_speed)])
