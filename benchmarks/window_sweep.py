@@ -9,9 +9,10 @@ For every combination of ``landing_window`` (4, 5, 6 mm), ``landing_speed`` (0.3
 0.45 m/s) and ``far_rho`` (1000, 3000, 10000), with ``surprise_time = 0.002`` and
 ``window_free_thigh = true`` (:data:`sustained.LANDING_WINDOW`'s other options), at each gait:
 whether the loop exists (:func:`slipgait.analysis.stabilize.stabilizing_feedback` at the
-configured landing speed, no fallback speed), its largest closed-loop multiplier, the blind
-+-5 mm steps at hop 3 and the +-10 % touchdown-rate perturbations of ``sustained.py`` (30 hops
-each; recovered: 30 hops and a final deviation below 1e-3).  ``sustained.LANDING_WINDOW`` is
+configured landing speed: a loop found at a fallback speed counts as none), its largest
+closed-loop multiplier, the blind +-5 mm steps at hop 3 and the +-10 % touchdown-rate
+perturbations of ``sustained.py`` (30 hops each; recovered: 30 hops and a final deviation
+below 1e-3).  ``sustained.LANDING_WINDOW`` is
 the setting chosen from this grid; the README's "Sustained hopping" cites the counts.
 """
 
@@ -24,7 +25,6 @@ import os
 import platform
 import sys
 import time
-from dataclasses import replace
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -33,7 +33,7 @@ from sustained import LANDING_WINDOW, outcome, rate_perturbations, run_loop
 
 from slipgait.analysis.library import find_gait
 from slipgait.analysis.periodic import GaitSolveFailure, find_periodic_gait
-from slipgait.analysis.stabilize import ControlOptions, controlled, design_feedback
+from slipgait.analysis.stabilize import ControlOptions, stabilizing_feedback
 from slipgait.errors import SimulationFailure
 from slipgait.io.config import default_config
 from slipgait.simulation.hop import Disturbances
@@ -56,15 +56,12 @@ def measure(gait, options: dict) -> dict:
     c = ControlOptions(stabilize=True, **options)
     t = time.perf_counter()
     try:
-        loop = controlled(
-            gait, c.landing_speed, None, c.hold_time, (c.landing_window, c.window_overrun),
-            c.window_free_thigh,
-        )  # fmt: skip
+        loop, fb = stabilizing_feedback(gait, c)
     except (GaitSolveFailure, SimulationFailure) as exc:
         return {"loop": False, "reason": str(exc)[:200], "seconds": time.perf_counter() - t}
-    fb = replace(
-        design_feedback(loop, c.method, rho=c.rho, far_rho=c.far_rho), surprise_time=c.surprise_time
-    )
+    if loop.landing_speed != c.landing_speed:  # a fallback landing speed: not this setting
+        reason = f"no loop at {c.landing_speed} m/s (a fallback at {loop.landing_speed} m/s)"
+        return {"loop": False, "reason": reason, "seconds": time.perf_counter() - t}
     out = {"loop": True, "closed_loop_max_abs": float(np.max(np.abs(fb.closed_loop)))}
     for h in (0.005, -0.005):
         devs, failure, _ = run_loop(loop, fb, loop.nominal, 30, Disturbances(steps={3: h}))
