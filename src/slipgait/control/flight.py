@@ -591,7 +591,7 @@ def landing_window_plan(
         steps = max(2, math.ceil(WINDOW_STEPS * abs(t_end - tf) / (tf - tw)))
         return _window_path_kernel(
             chain.length, chain.d, chain.m, chain.inertia, q_top, tf, t_end, steps,
-            np.asarray(vc0, dtype=float), float(g), vf, float(mom),
+            vc0, float(g), vf, float(mom),
         )  # fmt: skip
 
     qw, dqw = path(tw)
