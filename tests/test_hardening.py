@@ -85,9 +85,11 @@ def test_out_written_by_slipgait_is_replaced_and_keeps_the_umask(tmp_path):
     assert marker["written_by"] == "slipgait" and marker["command"] == "hop"
     assert (out.stat().st_mode & 0o777) == 0o755
     assert ((out / "summary.json").stat().st_mode & 0o777) == 0o644
-    (out / "stale").write_text("old")
-    assert main(QUICK + ["--out", str(out)]) == 0
-    assert not (out / "stale").exists()
+    (out / "notes").write_text("mine")  # a file slipgait did not write: never replaced
+    assert main(QUICK + ["--out", str(out)]) == 2
+    assert (out / "notes").read_text() == "mine"
+    (out / "notes").unlink()
+    assert main(QUICK + ["--out", str(out)]) == 0  # only slipgait's files: replaced
 
 
 def test_long_and_unwritable_output_paths_are_clean_errors(tmp_path, capsys):
@@ -107,11 +109,9 @@ import os, sys
 from slipgait.io import output
 dest = sys.argv[1]
 real = os.replace
-calls = []
 def replace(a, b):
-    calls.append((a, b))
     real(a, b)
-    if len(calls) == 1:   # the old copy moved aside, the new one not yet in place
+    if os.fspath(a) == dest:   # the old copy moved aside, the new one not yet in place
         os._exit(9)
 output.os.replace = replace
 with output.atomic_directory(dest) as tmp:
@@ -153,19 +153,23 @@ def test_a_kill_while_building_leaves_the_old_copy_and_its_temporary_is_cleaned(
     )
     assert subprocess.run([sys.executable, "-c", code, str(dest)]).returncode == 9
     assert (dest / "result").read_text() == "old"
-    with atomic_directory(dest) as tmp:  # the next run cleans the dead run's temporary
+    with atomic_directory(dest) as tmp:  # the next run keeps the dead run's partial result
         (tmp / "result").write_text("newer")
     assert (dest / "result").read_text() == "newer"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["D"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["D", "D.partial"]
+    assert (tmp_path / "D.partial" / "half").read_text() == "x"  # issue 25, item 6
 
 
 def test_a_half_swap_with_an_incomplete_new_copy_restores_the_old_one(tmp_path):
     dest = tmp_path / "D"
     _make_old(dest)
-    holder = tmp_path / ".D.old-999999999-abc"  # a PID that cannot be alive
+    holder = tmp_path / ".D.old-999999999-abcdefgh"  # a PID that cannot be alive
     holder.mkdir()
+    output._write_marker(holder, {"role": "holder", "of": "D"})
     os.replace(dest, holder / "D")
-    (tmp_path / ".D.tmp-999999999-def").mkdir()  # no .complete: a build that was killed
+    building = tmp_path / ".D.tmp-999999999-abcdefgh"  # no .complete: a build that was killed
+    building.mkdir()
+    output._write_marker(building, {"role": "building"})
     output.recover_output_directory(dest)
     assert (dest / "result").read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["D"]
@@ -179,8 +183,9 @@ def test_a_failing_rename_leaves_the_destination_untouched(tmp_path, monkeypatch
         raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(output.os, "replace", broken)
-    with pytest.raises(OSError), atomic_directory(dest) as tmp:
-        (tmp / "result").write_text("new")
+    with pytest.raises(ConfigError, match="No space left on device.*D is as it was"):
+        with atomic_directory(dest) as tmp:
+            (tmp / "result").write_text("new")
     monkeypatch.undo()
     assert (dest / "result").read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["D"]
@@ -194,8 +199,8 @@ def _sweep_fixture(tmp_path):
     base = default_config().problem
     spec = SweepSpec("flight-time", (0.1, 0.11))
     out = tmp_path / "sweep"
-    out.mkdir()
-    (out / MARKER).write_text("{}")
+    output.ensure_output_directory(out, {"command": "gait sweep"})  # slipgait's marker
+    output.release_output_directories(out)
     columns = _columns(base.chain)
     sweep_id = _fingerprint(base, spec)[:16]
     rows = []
@@ -332,8 +337,12 @@ def test_sigint_exits_130_and_leaves_the_destination(tmp_path, delay):
         assert delay >= 2.0
         return
     assert proc.returncode == 130, err
-    assert err.strip().splitlines() == ["slipgait: interrupted"]
-    assert (out / "summary.json").read_text() == before
+    lines = err.strip().splitlines()
+    if lines == ["slipgait: interrupted"]:  # before the hops: DIR as it was
+        assert (out / "summary.json").read_text() == before
+    else:  # amid the hops: the finished ones replace DIR (issue 25, item 6)
+        assert len(lines) == 1 and lines[0].startswith("slipgait: interrupted (hops 0..")
+        assert json.loads((out / "summary.json").read_text())["interrupted"] is True
 
 
 def test_version_and_bare_command(capsys):
@@ -392,7 +401,7 @@ def replace_output(cfg, rate):
     "out, reason",
     [
         ("p" * 300 + "/x", "a component of the path is 300 bytes long"),
-        ("/".join(["q" * 200] * 25) + "/x", "bytes long (at most 4000)"),
+        ("/".join(["q" * 200] * 25) + "/x", "bytes long (at most 3900)"),
         ("F/sub", "is not a directory"),
         ("x" * 250, "the directory name is 250 bytes long"),
         ("x" * 245, "the directory name is 245 bytes long"),
@@ -830,8 +839,9 @@ def test_report_finishes_a_half_swap_first(tmp_path, capsys):
     left DIR inside .DIR.old-*/ (its owner dead); report restores it and rebuilds the page."""
     dest = tmp_path / "D"
     assert main([*QUICK, "--out", str(dest)]) == 0
-    holder = tmp_path / ".D.old-999999999-abc"  # a PID that cannot be alive
+    holder = tmp_path / ".D.old-999999999-abcdefgh"  # a PID that cannot be alive
     holder.mkdir()
+    output._write_marker(holder, {"role": "holder", "of": "D"})
     os.replace(dest, holder / "D")
     capsys.readouterr()
     assert main(["report", str(dest)]) == 0

@@ -50,6 +50,8 @@ __all__ = [
     "install_interrupt_handler",
     "interrupted",
     "raise_if_interrupted",
+    "note_interrupt",
+    "interrupt_note",
     "jit",
     "announce_compiles",
     "kernel_cache_available",
@@ -150,6 +152,20 @@ def progress_bar():
 def interrupted() -> bool:
     """Whether SIGINT or SIGTERM arrived since :func:`install_interrupt_handler`."""
     return _INTERRUPTED.is_set()
+
+
+_NOTE: list[str] = []
+
+
+def note_interrupt(text: str | None) -> None:
+    """What an interrupted command kept (``hops 0..k-1 written to DIR``): the CLI's
+    ``slipgait: interrupted`` line says it in parentheses; None forgets it."""
+    _NOTE[:] = [] if text is None else [text]
+
+
+def interrupt_note() -> str | None:
+    """The text of :func:`note_interrupt`, or None."""
+    return _NOTE[0] if _NOTE else None
 
 
 def raise_if_interrupted() -> None:

@@ -74,9 +74,10 @@ def build_parser():
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``slipgait`` console script; returns the exit status."""
-    from slipgait.runtime import install_interrupt_handler, interrupted
+    from slipgait.runtime import install_interrupt_handler, interrupted, note_interrupt
 
     install_interrupt_handler()
+    note_interrupt(None)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # module docstring
         return _main(argv, interrupted)
@@ -108,11 +109,25 @@ def _main(argv, interrupted) -> int:
             status = EXIT_INTERRUPTED  # compiled code turned the interrupt into another error
     except KeyboardInterrupt:
         status = EXIT_INTERRUPTED
+    finally:
+        _release_outputs()
     if interrupted():
         status = EXIT_INTERRUPTED
     if status == EXIT_INTERRUPTED:
-        print("slipgait: interrupted", file=sys.stderr)
+        from slipgait.runtime import interrupt_note
+
+        note = interrupt_note()
+        print("slipgait: interrupted" + (f" ({note})" if note else ""), file=sys.stderr)
     return status
+
+
+def _release_outputs() -> None:
+    """End the command's claims on its output directories (their locks; a reserved directory
+    that nothing was written into is removed): ``slipgait.io.output``."""
+    if "slipgait.io.output" in sys.modules:
+        from slipgait.io.output import release_output_directories
+
+        release_output_directories()
 
 
 def _interrupted_early(signum, frame) -> None:

@@ -134,9 +134,9 @@ def run_sweep_cmd(args: argparse.Namespace) -> int:
     )
     out = Path(args.out or f"results/sweep-{args.parameter}")
     from slipgait.cluster import executor_from_args
-    from slipgait.io.output import check_output_directory
+    from slipgait.io.output import claim_output_directory
 
-    check_output_directory(out)  # a refusal before the progress bar starts
+    claim_output_directory(out, replace=False)  # a refusal before the progress bar starts
 
     with executor_from_args(args) as executor, Progress(transient=False) as bar:
         task = bar.add_task(f"sweep {args.parameter}", total=len(spec.values))
@@ -181,9 +181,9 @@ def run_library_cmd(args: argparse.Namespace) -> int:
     request = request_from(config, args)
     speeds = library_speeds(args.start, args.stop, args.step)
     out = Path(args.out)
-    from slipgait.io.output import check_output_directory
+    from slipgait.io.output import claim_output_directory
 
-    check_output_directory(out)  # a refusal before the progress bar starts
+    claim_output_directory(out, replace=False)  # a refusal before the progress bar starts
     with Progress(console=Console(stderr=True), transient=False) as bar:
         task = bar.add_task("gait library", total=len(speeds))
 

@@ -306,11 +306,11 @@ def run_map(args: argparse.Namespace) -> int:
     from concurrent.futures import ThreadPoolExecutor
 
     from slipgait.cluster import executor_from_args
-    from slipgait.io.output import atomic_directory, check_output_directory
+    from slipgait.io.output import atomic_directory, claim_output_directory
     from slipgait.slip.maps import stability_map
     from slipgait.slip.running import warm_up
 
-    out = check_output_directory(args.out)
+    out = claim_output_directory(args.out)
     warm_up()
     maps = []
     with executor_from_args(args) as pool, pool or ThreadPoolExecutor(1) as executor:

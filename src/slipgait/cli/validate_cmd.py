@@ -387,10 +387,10 @@ def _run_closed_loop(args) -> int:
     settings, gains = closed_loop_settings(args)
     config = load_config(args.config, args.set)
     # the input files and the output path before the progress bar: a bad one is one line
-    from slipgait.io.output import check_output_directory
+    from slipgait.io.output import claim_output_directory
     from slipgait.io.results import load_gait
 
-    check_output_directory(args.out)
+    claim_output_directory(args.out)
     if args.gait is not None:
         load_gait(args.gait, config.problem.chain.n)
     total = sum(k for _, k in schedule) if schedule else (args.hops or 10)

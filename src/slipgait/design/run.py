@@ -19,7 +19,7 @@ Faults
   before the run stops (exit 3, the finished chunks kept).
 * A point that cannot be solved is a row with ``status = failed`` and its ``reason``
   (:func:`slipgait.design.solve.solve_chunk` returns one row per point, always).
-* One run at a time per directory (an exclusive lock on ``DIR/.lock``).
+* One run at a time per directory (the flock of its claim: slipgait.io.output).
 """
 
 from __future__ import annotations
@@ -58,7 +58,12 @@ from slipgait.design.solve import (
 )
 from slipgait.design.study import Study, fingerprint, partition, point_id
 from slipgait.errors import ConfigError, SimulationFailure
-from slipgait.io.output import atomic_file, ensure_output_directory, write_json
+from slipgait.io.output import (
+    atomic_file,
+    ensure_output_directory,
+    release_output_directories,
+    write_json,
+)
 from slipgait.io.tables import read_meta
 from slipgait.runtime import raise_if_interrupted
 
@@ -188,24 +193,13 @@ class StudyState:
 
 # ----------------------------------------------------------------------------------- open
 @contextlib.contextmanager
-def _lock(out: Path) -> Iterator[None]:
-    """Exclusive lock on DIR/.lock for the duration of a run (POSIX; elsewhere none)."""
+def _held(out: Path) -> Iterator[None]:
+    """The study directory claimed for the block (its flock: a second run of any slipgait
+    command into it is refused, exit 2; slipgait.io.output.claim_output_directory)."""
     try:
-        import fcntl
-    except ImportError:  # pragma: no cover - not POSIX
-        yield
-        return
-    fh = open(out / ".lock", "a+")  # noqa: SIM115 - held for the whole block
-    try:
-        try:
-            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise ConfigError(
-                "--out", f"{out} is in use by another running design sweep; wait for it"
-            ) from None
         yield
     finally:
-        fh.close()
+        release_output_directories(out)
 
 
 def reference_gait(study: Study) -> dict:
@@ -374,7 +368,7 @@ def open_study(study: Study, out_dir: str | Path, solver_id: str = SOLVER_ID):
     parameters, configuration or solver), damaged files, or is in use by another run.
     """
     out = ensure_output_directory(out_dir, {"command": "design sweep"})
-    with _lock(out):
+    with _held(out):
         fp = fingerprint(study, solver_id)
         meta = read_meta(out / "study.json", required="fingerprint")
         created = meta is None

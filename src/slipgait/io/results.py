@@ -50,6 +50,7 @@ __all__ = [
     "write_hop_files",
     "write_validation_directory",
     "hop_stream",
+    "keep_finished_hops",
     "write_closed_loop_outputs",
     "load_gait",
     "load_gait_problem",
@@ -57,8 +58,47 @@ __all__ = [
 
 
 def hop_directory(out_dir: Path):
-    """The atomic ``slipgait hop`` directory (a context yielding its temporary folder)."""
-    return atomic_directory(out_dir, {"command": "hop"})
+    """The atomic ``slipgait hop`` directory (a context yielding its temporary folder); an
+    interrupted run keeps its finished hops (:func:`keep_finished_hops`)."""
+    return atomic_directory(
+        out_dir, {"command": "hop"}, on_interrupt=lambda tmp: keep_finished_hops(tmp, out_dir)
+    )
+
+
+def keep_finished_hops(tmp: Path, out_dir: Path, table: str = "hops.csv") -> bool:
+    """On an interrupt (SIGINT, SIGTERM) of a run that streams ``table`` into the temporary
+    folder ``tmp``: cut a half-written last line, mark ``summary.json`` ``interrupted`` (the
+    one written already, or a new one with the count of hops) and say what was kept in the
+    interrupt's line; True (the folder takes ``out_dir``'s place) when at least one hop had
+    finished.  Called with SIGINT and SIGTERM blocked (slipgait.io.output.atomic_directory)."""
+    from slipgait.runtime import note_interrupt
+
+    path = tmp / table
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError):
+        return False
+    text = text[: text.rfind("\n") + 1]
+    lines = text.splitlines()
+    done = len(lines) - 1
+    if done < 1:
+        return False
+    path.write_text(text, encoding="utf-8")
+    summary_path = tmp / "summary.json"
+    summary: dict = {}
+    with contextlib.suppress(OSError, ValueError):
+        loaded = json.loads(summary_path.read_text(encoding="utf-8"))
+        if isinstance(loaded, dict):
+            summary = loaded
+    summary.update(
+        interrupted=True,
+        hops_completed=done,
+        interrupted_note=f"SIGINT or SIGTERM after {done} hops: {table} holds hops 0..{done - 1}"
+        " (figures, trajectory and report of a complete run are not written)",
+    )
+    write_json(summary_path, summary)
+    note_interrupt(f"hops 0..{done - 1} written to {out_dir}")
+    return True
 
 
 def write_hop_directory(out_dir: Path, *args, **kw) -> None:

@@ -80,6 +80,18 @@ def read_meta(path: Path, required: str | None = None) -> dict | None:
     return meta
 
 
+def _unique(rows: list[dict]) -> list[dict]:
+    """The first row of each point (its ``index``): a table that an older slipgait let two
+    runs append to at once holds every row twice, and is read back once."""
+    seen: set[str] = set()
+    out = []
+    for r in rows:
+        if r["index"] not in seen:
+            seen.add(r["index"])
+            out.append(r)
+    return out
+
+
 class ResumableTable:
     """A resumable CSV table ``directory/name.csv`` with its metadata ``directory/name.json``.
 
@@ -122,7 +134,7 @@ class ResumableTable:
                 "--out",
                 f"{self.directory} holds a {name} with other arguments; choose another directory",
             )
-        done = read_rows(self.path, complete_column=columns[-1])
+        done = _unique(read_rows(self.path, complete_column=columns[-1]))
         foreign = [r for r in done if r.get(id_column) != self.run_id]
         if foreign:  # rows of another run (or of a version that did not tag them)
             raise ConfigError(

@@ -142,9 +142,9 @@ def run_compare_job(
         speed_summary,
         speeds_report,
     )
-    from slipgait.io.output import atomic_directory, check_output_directory, write_json
+    from slipgait.io.output import atomic_directory, claim_output_directory, write_json
 
-    check_output_directory(out_dir)
+    claim_output_directory(out_dir)
     if isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 1:
         raise ConfigError("--repeats", f"must be an integer >= 1, got {repeats!r}")
     design = _design(foot_length, force_floor, cop_travel)

@@ -20,7 +20,12 @@ from slipgait.analysis.families import (
     sweep_fingerprint,
 )
 from slipgait.hybrid.problem import HopProblem
-from slipgait.io.output import atomic_directory, check_output_directory, write_json
+from slipgait.io.output import (
+    atomic_directory,
+    claim_output_directory,
+    register_output,
+    write_json,
+)
 from slipgait.io.tables import ResumableTable
 
 __all__ = ["open_sweep_table", "run_sweep_job", "run_optimize_job"]
@@ -56,6 +61,7 @@ def run_sweep_job(
         write_sweep_figure(
             rows, spec.parameter, SWEEP_PARAMETERS[spec.parameter], table.directory / "sweep.png"
         )
+        register_output(table.directory / "sweep.png")  # saved by matplotlib, not atomic_file
     return rows
 
 
@@ -67,7 +73,7 @@ def run_optimize_job(base: HopProblem, out_dir: Path, executor: Executor | None 
     written first) when no gait found meets the constraints."""
     from slipgait.analysis.optimize import InfeasibleOptimum, optimize_gait
 
-    check_output_directory(out_dir)
+    claim_output_directory(out_dir)  # checked and taken before the work
     result = optimize_gait(base, executor=executor, **kw)
     with atomic_directory(out_dir, {"command": "gait optimize"}) as tmp:
         write_json(tmp / "optimum.json", result)

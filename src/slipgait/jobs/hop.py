@@ -25,7 +25,7 @@ from slipgait.analysis.periodic import (
 from slipgait.analysis.summary import KEEP_HOPS, multiplier_record, run_hops
 from slipgait.errors import ConfigError
 from slipgait.io.config import Config
-from slipgait.io.output import check_output_directory
+from slipgait.io.output import claim_output_directory
 from slipgait.io.results import hop_directory, load_gait_problem, write_hop_files
 from slipgait.simulation.hop import TouchdownState
 
@@ -383,7 +383,7 @@ def run_hop_job(
     dictionary.
     """
     t_start = time.perf_counter()
-    check_output_directory(out_dir)  # a destination that may not be replaced: before any work
+    claim_output_directory(out_dir)  # a destination that may not be replaced: before any work
     gopt = config.gait
     stabilize = config.control.stabilize if stabilize is None else stabilize
     ramp_rate = check_ramp_rate(ramp_rate)

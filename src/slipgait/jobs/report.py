@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from slipgait.errors import ConfigError
@@ -14,15 +15,21 @@ def rebuild_report(path: Path) -> list[str]:
     what was written.  ``path`` must be an output directory slipgait wrote."""
     from slipgait.analysis.report import hop_report
     from slipgait.io.config import load_config
-    from slipgait.io.output import MARKER, atomic_file, recover_output_directory
+    from slipgait.io.output import MARKER, atomic_file, claim_output_directory, read_marker
     from slipgait.viz.html import read_run, render_report_html
 
-    # a run killed between the two renames of its swap left DIR in .DIR.old-*/ (or its complete
-    # new copy in .DIR.tmp-*): finish or undo that swap first, as a writing command would
-    recover_output_directory(path.absolute())
-    if not path.is_dir():
-        raise ConfigError("DIR", f"{path} is not a directory")
-    if not (path / MARKER).is_file():
+    if os.path.lexists(path) and (not path.is_dir() or read_marker(path) is None):
+        # refused before anything is touched: no recovery beside a folder report will not write
+        if not path.is_dir():
+            raise ConfigError("DIR", f"{path} is not a directory")
+        raise ConfigError(
+            "DIR", f"{path} was not written by slipgait (no {MARKER}): refusing to write there"
+        )
+    # the claim (a second writer is refused) finishes or undoes a swap that a killed run left
+    # half done (DIR in .DIR.old-*/, or its complete new copy in .DIR.tmp-*), as a writing
+    # command would
+    path = claim_output_directory(path, "DIR", replace=False, create=False, in_cwd=True)
+    if read_marker(path) is None:
         raise ConfigError(
             "DIR", f"{path} was not written by slipgait (no {MARKER}): refusing to write there"
         )
@@ -33,12 +40,17 @@ def rebuild_report(path: Path) -> list[str]:
         chain = load_config(path / "config.toml").problem.chain
     data = read_run(path, chain)
     written = []
-    if data.is_hop_run:
-        with atomic_file(path / "report.md") as fh:
-            fh.write(hop_report(data.summary, chain, data.gait))
-        written.append("report.md")
-    text = render_report_html(data)
-    with atomic_file(path / "report.html") as fh:
-        fh.write(text)
+    try:
+        if data.is_hop_run:
+            with atomic_file(path / "report.md") as fh:
+                fh.write(hop_report(data.summary, chain, data.gait))
+            written.append("report.md")
+        text = render_report_html(data)
+        with atomic_file(path / "report.html") as fh:
+            fh.write(text)
+    except OSError as exc:  # a full disk, a read-only mount: the old report stays
+        raise ConfigError(
+            "DIR", f"cannot write the report into {path}: {exc.strerror}; it is as it was"
+        ) from None
     written.append(f"report.html ({len(text.encode()) / 1e6:.2f} MB)")
     return written

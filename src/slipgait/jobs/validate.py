@@ -25,9 +25,10 @@ import numpy as np
 
 from slipgait.errors import ConfigError
 from slipgait.io.config import Config
-from slipgait.io.output import atomic_directory, check_output_directory
+from slipgait.io.output import atomic_directory, claim_output_directory
 from slipgait.io.results import (
     hop_stream,
+    keep_finished_hops,
     load_gait,
     load_gait_problem,
     write_closed_loop_outputs,
@@ -83,7 +84,7 @@ def run_validate_job(
         if progress is not None:
             progress(line)
 
-    check_output_directory(out_dir)
+    claim_output_directory(out_dir)
     gait_source: dict = {"file": gait_path} if gait_path else {"solved": True}
     if gait_path:
         td, flight_time = load_gait(gait_path, config.problem.chain.n)
@@ -353,7 +354,7 @@ def run_closed_loop_job(
     )
 
     t_start = time.perf_counter()
-    check_output_directory(out_dir)
+    claim_output_directory(out_dir)
     if schedule is not None and (speed is not None or gait_path is not None or hops is not None):
         raise ConfigError(
             "--speed-schedule", "sets the gaits and the hops: drop --speed/--gait/--hops"
@@ -415,7 +416,8 @@ def run_closed_loop_job(
 
     t_gait = time.perf_counter() - t_gait0
     chain = config.problem.chain
-    with atomic_directory(out_dir, {"command": command}) as tmp:
+    keep = lambda tmp: keep_finished_hops(tmp, out_dir)  # noqa: E731 - an interrupt's hops
+    with atomic_directory(out_dir, {"command": command}, on_interrupt=keep) as tmp:
         with hop_stream(tmp / "hops.csv", HOP_COLUMNS) as on_hop:
             run = run_closed_loop(
                 chain, sched, hops, settings, gains, on_hop=on_hop, progress=progress,
