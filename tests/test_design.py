@@ -741,20 +741,169 @@ def test_pareto_mask_on_a_known_set():
 
 
 # --------------------------------------------------------------------------- executors
-def test_embedded_cluster_listens_on_loopback_only():
+def _listening(proc) -> tuple[list, int]:
+    """(listening inet sockets, child processes) of ``proc`` and its children right now."""
     import psutil
 
+    found, children = [], []
+    with contextlib.suppress(psutil.NoSuchProcess):
+        children = proc.children(recursive=True)
+    for p in [proc, *children]:
+        with contextlib.suppress(psutil.NoSuchProcess, psutil.AccessDenied):
+            found += [c.laddr for c in p.net_connections(kind="inet") if c.status == "LISTEN"]
+    return found, len(children)
+
+
+def test_default_design_sweep_opens_no_listening_port(serial, tmp_path):
+    """Issue 25 item 8: the default executor of ``design sweep`` (no --scheduler) is a process
+    pool talking over pipes; the embedded dask cluster it replaced listened on 127.0.0.1,
+    where any local user could connect and have their task run as us.  The run's process and
+    all its children are polled for LISTEN sockets from start to end; the table is the serial
+    run's (to 1e-12, module docstring)."""
+    import psutil
+
+    study, _, reference = serial
+    out = tmp_path / "pool"
+    cli = subprocess.Popen(
+        SLIPGAIT + _sweep(study, out, "--workers", "2"),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env=ENV,
+        start_new_session=True,
+    )
+    listening, most_children = [], 0
+    try:
+        proc = psutil.Process(cli.pid)
+        deadline = time.monotonic() + 300
+        while cli.poll() is None and time.monotonic() < deadline:
+            found, children = _listening(proc)
+            listening += found
+            most_children = max(most_children, children)
+            time.sleep(0.05)
+        stdout, stderr = cli.communicate(timeout=60)
+    finally:
+        if cli.poll() is None:
+            os.killpg(cli.pid, signal.SIGKILL)
+            cli.wait()
+    assert cli.returncode == 0, stderr
+    assert most_children >= 2, "the workers were never seen: the check saw nothing"
+    assert listening == []
+    assert b"2 local worker processes" in stdout
+    _assert_same_table(_points(out), reference)
+
+
+def test_embedded_cluster_opt_in_is_tls_on_loopback_only():
+    """``local="cluster"`` (Python only): every listening socket on loopback, the scheduler on
+    tls://, and a TLS handshake without the run's certificate gets nothing from it."""
+    import socket
+    import ssl
+
+    import psutil
+
+    pytest.importorskip("cryptography", reason="the TLS LocalCluster needs cryptography")
     from slipgait.cluster import executor_for
 
     with executor_for(2, local="cluster") as executor:
         assert executor.submit(pow, 3, 2).result() == 9
-        procs = [psutil.Process(), *psutil.Process().children(recursive=True)]
-        listening = [
-            c.laddr for p in procs for c in p.net_connections(kind="inet") if c.status == "LISTEN"
-        ]
-    # scheduler, two workers (and their HTTP endpoints): at least 3 sockets, all on loopback
+        address = executor._client.scheduler.address
+        listening, _ = _listening(psutil.Process())
+        assert address.startswith("tls://127.0.0.1:")
+        port = int(address.rsplit(":", 1)[1])
+        ctx = ssl.SSLContext(ssl.PROTOCOL_TLS_CLIENT)
+        ctx.check_hostname, ctx.verify_mode = False, ssl.CERT_NONE  # a stranger: no cert
+        refused = False
+        with socket.create_connection(("127.0.0.1", port), timeout=10) as raw:
+            try:
+                with ctx.wrap_socket(raw) as tls:
+                    tls.sendall(b"x" * 64)
+                    refused = tls.recv(1) == b""
+            except (ssl.SSLError, ConnectionError):
+                refused = True
+        assert refused, "the scheduler spoke to a client without the run's certificate"
+        assert executor.submit(pow, 2, 5).result() == 32  # and still serves its own client
+    # scheduler and two workers (nannies too); no dashboard: all on loopback
     assert len(listening) >= 3
     assert {a.ip for a in listening} == {"127.0.0.1"}
+
+
+def test_embedded_cluster_without_cryptography_is_refused(monkeypatch):
+    from distributed.security import Security
+
+    from slipgait.cluster import executor_for
+    from slipgait.errors import ConfigError
+
+    def missing(cls, **kwargs):
+        raise ImportError("Using `Security.temporary` requires `cryptography`")
+
+    monkeypatch.setattr(Security, "temporary", classmethod(missing))
+    with (
+        pytest.raises(ConfigError, match="--workers: the embedded dask cluster needs the crypto"),
+        executor_for(2, local="cluster"),
+    ):
+        pass
+
+
+@pytest.mark.parametrize(
+    ("address", "warned"),
+    [
+        ("tcp://10.1.2.3:8786", True),
+        ("ws://10.1.2.3:8786", True),
+        ("ws://scheduler.example:8786", True),
+        ("10.1.2.3:8786", True),  # a bare HOST:PORT is tcp://
+        ("tcp://127.0.0.1:8786", False),
+        ("tcp://127.8.9.10:8786", False),  # all of 127.0.0.0/8 is loopback
+        ("tcp://localhost:8786", False),
+        ("ws://[::1]:8786", False),
+    ],
+)
+def test_cleartext_scheduler_off_this_machine_is_warned(monkeypatch, capsys, address, warned):
+    """Issue 25 item 9: tcp:// and ws:// to a non-loopback host print one warning line (tasks
+    travel as pickles in the clear).  The connection itself is replaced by one that fails at
+    once, so that nothing leaves this machine."""
+    import distributed
+
+    from slipgait import cluster
+    from slipgait.errors import ConfigError
+
+    def refuse(address, **kwargs):
+        raise OSError("refused by the test")
+
+    monkeypatch.setattr(distributed, "Client", refuse)
+    with pytest.raises(ConfigError, match="--scheduler: cannot connect"):
+        with cluster.executor_for(None, address):
+            pass
+    err = capsys.readouterr().err
+    if warned:
+        assert err.count("\n") == 1 and err.startswith("slipgait: warning: "), err
+        assert "pickles in the clear" in err
+    else:
+        assert err == ""
+
+
+@pytest.mark.parametrize(
+    ("address", "reason"),
+    [
+        ("garbage://x", "unknown scheme 'garbage' in garbage://x (expected tcp://HOST:PORT"),
+        ("inproc://x", "unknown scheme 'inproc'"),
+        ("tcp://", "no host in tcp://"),
+        ("tcp://h:port", "the port must be an integer in 1..65535, got 'port'"),
+        ("tcp://h:70000", "the port must be an integer in 1..65535, got '70000'"),
+        ("tls://127.0.0.1:9", "tls://127.0.0.1:9 is a TLS scheduler: give --tls-ca-file"),
+        ("wss://127.0.0.1:9", "wss://127.0.0.1:9 is a TLS scheduler: give --tls-ca-file"),
+    ],
+)
+def test_bad_scheduler_address_is_one_line_before_any_work(tmp_path, capsys, address, reason):
+    """Issue 25 item 9: a scheme other than tcp, tls, ws, wss, a missing host, a bad port, and
+    an encrypted scheme without certificates: exit 2, one line, and the study directory not
+    even created (``garbage://x`` used to hang in dask's client for 30 s and end in a
+    traceback).  No connection is attempted, so no time bound is needed."""
+    study = _study(tmp_path, '[parameters]\n"torso.mass" = [0.5]\n')
+    out = tmp_path / "out"
+    assert main(_sweep(study, out, "--scheduler", address)) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("slipgait: error: --scheduler: "), err
+    assert err.count("\n") == 1 and reason in err, err
+    assert not out.exists()
 
 
 def test_executor_for_refuses_bad_choices(monkeypatch):

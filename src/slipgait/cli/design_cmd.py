@@ -1,4 +1,4 @@
-"""``slipgait design sweep``: robot-parameter studies, serial, local cluster or dask cluster."""
+"""``slipgait design sweep``: robot-parameter studies, serial, local processes or dask cluster."""
 
 from __future__ import annotations
 
@@ -48,10 +48,11 @@ sensitivity.png (oat: peak |tau| and multipliers against each parameter's change
 summary.json.  Rerun the same command to resume an interrupted study; a complete study is
 not run again; another study in DIR is refused.
 
-security: tasks and results travel as pickles: --scheduler only for a trusted cluster; across
-machines use tls:// with --tls-ca-file/--tls-cert/--tls-key (the scheduler and workers started
-with the same --tls-* options of `dask scheduler` / `dask worker`).  The embedded cluster
-listens on 127.0.0.1 only."""
+security: the local workers are a process pool talking over pipes: no port is opened.  With
+--scheduler, tasks and results travel as pickles: only for a trusted cluster; tcp:// and ws://
+off this machine print a warning; across machines use tls:// (or wss://) with
+--tls-ca-file/--tls-cert/--tls-key (the scheduler and workers started with the same --tls-*
+options of `dask scheduler` / `dask worker`); tls:// without them is refused."""
 
 
 def register(sub) -> None:
@@ -67,9 +68,9 @@ def register(sub) -> None:
         "hypercube), resumable, locally or on a dask cluster",
         description=textwrap.fill(
             "Solve the periodic gait, its metrics and multipliers for every point of the "
-            "study file, in chunks of points (tasks) on an embedded dask LocalCluster "
-            "(default: one worker process per core), serially (--workers 1) or on a running "
-            "dask cluster (--scheduler). Each finished chunk is one Parquet file, so an "
+            "study file, in chunks of points (tasks) on local worker processes (default: one "
+            "per core), serially (--workers 1) or on a running dask cluster (--scheduler). "
+            "Each finished chunk is one Parquet file, so an "
             "interrupted study resumes where it stopped.",
             92,
         ),
@@ -80,7 +81,7 @@ def register(sub) -> None:
     s.add_argument("--out", metavar="DIR", help="study directory (default results/design-STEM)")
     add_cluster_arguments(
         s,
-        "local worker processes of the embedded cluster (default: all cores, "
+        "local worker processes (default: all cores, "
         f"{os.cpu_count() or 1} here); 1 = serial in this process",
     )
     s.add_argument("--no-figure", action="store_true", help="skip pareto.png (and sensitivity.png)")
@@ -92,14 +93,15 @@ def _describe(args) -> str:
     if args.scheduler:
         return f"dask cluster at {args.scheduler}"
     n = args.workers if args.workers is not None else (os.cpu_count() or 1)
-    return "serial" if n == 1 else f"local dask cluster, {n} worker processes"
+    return "serial" if n == 1 else f"{n} local worker processes"
 
 
 def run_design_sweep(args: argparse.Namespace) -> int:
-    from slipgait.cluster import executor_from_args
+    from slipgait.cluster import check_cluster_args, executor_from_args
     from slipgait.design.run import finalize, open_study, run_chunks
     from slipgait.design.study import load_study
 
+    check_cluster_args(args)  # a bad --scheduler or --workers before the study is written
     study = load_study(args.study)
     out = Path(args.out or f"results/design-{Path(args.study).stem}")
     with open_study(study, out) as state:
@@ -119,7 +121,7 @@ def run_design_sweep(args: argparse.Namespace) -> int:
                     f"solved, {left} to go"
                 )
             describe = _describe(args)
-            with executor_from_args(args, local="cluster") as executor:
+            with executor_from_args(args) as executor:
                 if args.no_progress:
                     stats = run_chunks(state, executor, describe=describe)
                 else:

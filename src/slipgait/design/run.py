@@ -16,7 +16,9 @@ Faults
 * A worker that dies: dask's scheduler gives its tasks to another worker (up to
   ``distributed.scheduler.allowed-failures`` deaths per task); a task that still fails
   (``KilledWorker``, a lost connection) is submitted again here, up to ``resubmissions`` times,
-  before the run stops (exit 3, the finished chunks kept).
+  before the run stops (exit 3, the finished chunks kept).  A local process pool that loses a
+  worker is broken as a whole (``BrokenExecutor``): the run stops at once (exit 3, the
+  finished chunks kept; rerun to resume).
 * A point that cannot be solved is a row with ``status = failed`` and its ``reason``
   (:func:`slipgait.design.solve.solve_chunk` returns one row per point, always).
 * One run at a time per directory (an exclusive lock on ``DIR/.lock``).
@@ -32,7 +34,7 @@ import sys
 import time
 from collections import Counter
 from collections.abc import Callable, Iterator
-from concurrent.futures import FIRST_COMPLETED, CancelledError, Executor, wait
+from concurrent.futures import FIRST_COMPLETED, BrokenExecutor, CancelledError, Executor, wait
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from pathlib import Path
@@ -476,6 +478,15 @@ def run_chunks(
                         rows, seconds = fut.result()
                     except (Exception, CancelledError) as exc:  # a lost worker, a lost link
                         attempts[chunk] = attempts.get(chunk, 0) + 1
+                        if isinstance(exc, BrokenExecutor):  # a process pool that lost one
+                            raise SimulationFailure(
+                                "task_lost",
+                                "study",
+                                0.0,
+                                f"chunk {chunk} lost: a local worker process died "
+                                f"({type(exc).__name__}); the finished chunks are kept, rerun "
+                                "to resume",
+                            ) from None
                         if attempts[chunk] > resubmissions:
                             raise SimulationFailure(
                                 "task_lost",
