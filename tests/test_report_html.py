@@ -34,7 +34,7 @@ from slipgait.io.config import load_config
 from slipgait.io.output import atomic_directory, write_csv
 from slipgait.viz.html import read_run, render_report_html
 from slipgait.viz.html.data import read_table
-from slipgait.viz.html.families import LIBRARY_COLUMNS
+from slipgait.viz.html.families import LIBRARY_COLUMNS, column_label
 
 ROOT = Path(__file__).resolve().parents[1]
 CHROMIUM_ARGS = [
@@ -496,5 +496,96 @@ def test_perturbed_run_and_closed_loop_multipliers(browser, tmp_path):
         assert loaded.errors == [] and loaded.requests == [loaded.url]
         painted = loaded.painted()
         assert "fig-perturbation" in painted and all(v > 0 for v in painted.values()), painted
+    finally:
+        loaded.close()
+
+
+# ------------------------------------------------------- data that looks like markup
+# Issue 25 item 10: a string from a run's files containing "<!--<script>" put the HTML parser
+# into the script's "double escaped" state: the data element's own </script> no longer ended
+# it, the page's script became part of the data, and no plot was drawn.
+CRAFTED = "p<!--<script>alert(1)</script>&amp;<b>"
+
+
+def _crafted_sweep(out: Path) -> Path:
+    """A gait sweep directory (as ``gait sweep`` writes it, 4 steps, one failed) whose swept
+    parameter (sweep.json) and one column name (sweep.csv) are CRAFTED: both reach the page's
+    embedded data (the x-axis title and a panel's label)."""
+    value = np.array([0.11, 0.12, 0.13, 0.14])
+    with atomic_directory(out, {"command": "gait sweep"}) as tmp:
+        write_csv(
+            tmp / "sweep.csv",
+            {
+                "index": np.arange(4),
+                "value": value,
+                "cost_of_transport": np.array([0.5, 0.6, 0.7, np.nan]),
+                CRAFTED: np.array([1.0, 2.0, 3.0, np.nan]),
+                "status": np.array(["ok", "ok", "ok", "failed"], dtype=object),
+                "reason": np.array(["", "", "", CRAFTED], dtype=object),
+            },
+        )
+        (tmp / "sweep.json").write_text(json.dumps({"parameter": CRAFTED}))
+    return out
+
+
+def _inline_scripts(text: str) -> list[str]:
+    """The contents of the page's inline <script> elements, as a browser splits them when no
+    data opens a comment-plus-script sequence (which is what the test checks)."""
+    return re.findall(r"<script[^>]*>(.*?)</script>", text, re.S | re.I)
+
+
+def _strings(node):
+    if isinstance(node, str):
+        yield node
+    elif isinstance(node, dict):
+        for v in node.values():
+            yield from _strings(v)
+    elif isinstance(node, list):
+        for v in node:
+            yield from _strings(v)
+
+
+def test_markup_in_the_data_is_escaped_and_round_trips(tmp_path):
+    run = read_run(_crafted_sweep(tmp_path / "sweep"))
+    text = render_report_html(run)
+    scripts = _inline_scripts(text)
+    assert len(scripts) == 3  # plotly.js, the data, the page's script: no element swallowed
+    assert text.count("<script") == 3
+    m = re.search(r'<script type="application/json" id="report-data">(.*?)</script>', text, re.S)
+    payload = m.group(1)
+    # (a) no character of the data can open or close markup: none of < > & is left raw
+    assert not set(payload) & set("<>&"), [c for c in payload if c in "<>&"][:5]
+    assert "\\u003c!--\\u003cscript\\u003e" in payload
+    for code in (scripts[0], scripts[2]):  # the assets: no comment or script opener either
+        assert "<!--" not in code and "<script" not in code.lower()
+    # (b) JSON.parse (here json.loads) gives back the original strings, exactly
+    data = json.loads(payload)
+    figs = {f["id"]: f for f in data["figures"]}
+    assert set(figs) == {"fig-sweep"}
+    found = list(_strings(figs["fig-sweep"]))
+    assert CRAFTED in found  # the x-axis title: the swept parameter of sweep.json
+    assert column_label(CRAFTED) in found  # the panel of the crafted column
+    assert any(k.endswith(CRAFTED) for k in data["arrays"])  # the array's name too
+    # the helper alone: exact inverse through JSON, for every character it escapes
+    from slipgait.viz.html.page import json_for_script
+
+    sample = json.dumps({"s": CRAFTED + "\u2028\u2029"}, ensure_ascii=False)
+    assert json.loads(json_for_script(sample)) == json.loads(sample)
+    assert not set(json_for_script(sample)) & set("<>&\u2028\u2029")
+
+
+def test_markup_in_the_data_still_draws_every_plot(browser, tmp_path):
+    out = _crafted_sweep(tmp_path / "sweep")
+    (out / "report.html").write_text(render_report_html(read_run(out)), encoding="utf-8")
+    loaded = Loaded(browser, out / "report.html")
+    try:
+        assert loaded.errors == [] and loaded.requests == [loaded.url]
+        ids = loaded.figure_ids()
+        painted = loaded.painted()
+        assert ids == ["fig-sweep"] and painted["fig-sweep"] > 0, painted
+        axis = loaded.page.evaluate(
+            "() => document.getElementById('fig-sweep').layout.xaxis.title.text"
+        )
+        assert axis == CRAFTED
     finally:
         loaded.close()

@@ -34,7 +34,7 @@ from slipgait.viz.html.families import (
 from slipgait.viz.html.hop import animation_frames, hop_figures, stability_figures
 from slipgait.viz.html.plots import COLORS, ArrayStore, Figure, rows_for
 
-__all__ = ["render_report_html", "write_report_html", "PLOTLY_VERSION"]
+__all__ = ["render_report_html", "write_report_html", "json_for_script", "PLOTLY_VERSION"]
 
 PLOTLY_VERSION = "4.2.0"
 """Version of the vendored plotly.js (``plotly.js-basic-dist-min``; viz/assets/README.md)."""
@@ -52,8 +52,28 @@ def _asset(name: str) -> str:
 
 
 def _script_safe(text: str) -> str:
-    """Text that cannot end its ``<script>`` element early."""
+    """Script code (the vendored assets, not data) that cannot end its ``<script>`` element
+    early."""
     return text.replace("</", "<\\/")
+
+
+_JSON_IN_HTML = str.maketrans(
+    {"<": "\\u003c", ">": "\\u003e", "&": "\\u0026", "\u2028": "\\u2028", "\u2029": "\\u2029"}
+)
+
+
+def json_for_script(text: str) -> str:
+    """JSON text made safe to inline in a ``<script>`` element: every ``<``, ``>`` and ``&``
+    becomes ``\\u003c``, ``\\u003e``, ``\\u0026`` (and U+2028/U+2029 their escapes).
+
+    The one place where data enters the page's scripts (:func:`render_report_html`'s
+    ``script#report-data``).  Escaping ``</`` alone was not enough: a string such as
+    ``<!--<script>`` from a run's files puts the HTML parser into the script's "double
+    escaped" state, where the element's own ``</script>`` no longer ends it, and the page drew
+    none of its plots.  In JSON these characters can stand only inside strings, so the
+    replacement is exact: ``JSON.parse`` (or ``json.loads``) gives back the original text.
+    """
+    return text.translate(_JSON_IN_HTML)
 
 
 def _number(v: float) -> str:
@@ -70,7 +90,7 @@ def _json_payload(store: ArrayStore, figures: list[Figure], animation: dict | No
         allow_nan=False,
         separators=(",", ":"),
     )
-    return _script_safe('{"arrays":{' + arrays + "}," + rest[1:])
+    return json_for_script('{"arrays":{' + arrays + "}," + rest[1:])
 
 
 def _e(text) -> str:
