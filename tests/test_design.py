@@ -792,6 +792,51 @@ def test_default_design_sweep_opens_no_listening_port(serial, tmp_path):
     _assert_same_table(_points(out), reference)
 
 
+def test_a_local_worker_killed_stops_the_run_and_the_rerun_resumes(serial, tmp_path):
+    """A process pool that loses a worker is broken as a whole: the run stops with one
+    ``task_lost`` line (exit 3), the chunks finished so far kept, and the same command resumes
+    the study to the serial table (to 1e-12, module docstring)."""
+    import psutil
+
+    study, _, reference = serial
+    out = tmp_path / "killed"
+    cli = subprocess.Popen(
+        SLIPGAIT + _sweep(study, out, "--workers", "2"),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        env=ENV,
+        start_new_session=True,
+    )
+    try:
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline and cli.poll() is None and not _chunk_files(out):
+            time.sleep(0.01)
+        workers = psutil.Process(cli.pid).children() if cli.poll() is None else []
+        assert workers, "the run ended before a worker could be killed"
+        os.kill(workers[0].pid, signal.SIGKILL)
+        _, stderr = cli.communicate(timeout=120)
+    finally:
+        if cli.poll() is None:
+            os.killpg(cli.pid, signal.SIGKILL)
+            cli.wait()
+    lines = stderr.decode().splitlines()
+    assert cli.returncode == 3, stderr
+    assert lines[-1].startswith("slipgait: simulation failed: task_lost: chunk "), lines
+    assert "a local worker process died" in lines[-1]
+    kept = len(_chunk_files(out))
+    assert 1 <= kept < N_CHUNKS and not (out / "points.parquet").exists()
+    rerun = subprocess.run(
+        SLIPGAIT + _sweep(study, out, "--workers", "2"),
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=300,
+    )
+    assert rerun.returncode == 0, rerun.stderr
+    assert f"resuming {out}: " in rerun.stdout
+    _assert_same_table(_points(out), reference)
+
+
 def test_embedded_cluster_opt_in_is_tls_on_loopback_only():
     """``local="cluster"`` (Python only): every listening socket on loopback, the scheduler on
     tls://, and a TLS handshake without the run's certificate gets nothing from it."""
