@@ -67,7 +67,7 @@ first, the chunks are fixed by the study: recursive bisection of the points (nor
 ``chunk_size`` (the last one smaller), and within a chunk a greedy nearest-neighbour order
 starting from the point nearest the reference gait's parameters (for ``oat``, the base
 point).  The chunk size is therefore part of the study (its
-fingerprint): a serial run, a local cluster and a remote cluster give the same table.
+fingerprint): a serial run, local worker processes and a remote cluster give the same table.
 """
 
 from __future__ import annotations
