@@ -6,9 +6,11 @@ Run:  .venv/bin/python benchmarks/bench_design.py [--points-per-axis 12 8] [--js
 
 Default mode: one study (torso mass x SLIP stiffness around the paper's robot, every point the
 gentlest gait at 1 m/s, ``slipgait.analysis.gaits.solve_gait`` seeded from its chunk's
-neighbours) is run three times through ``run_chunks``, each in a fresh directory: serially in
+neighbours) is run four times through ``run_chunks``, each in a fresh directory: serially in
 this process (``--workers 1``), on an embedded LocalCluster of 1 worker process and of 2
-(``slipgait.cluster.executor_for``, the path of ``design sweep``).
+(``slipgait.cluster.local_cluster``: TLS with a per-run certificate, so it needs the
+``cryptography`` package; the model of a remote cluster), and on the process pool of 2 that
+``design sweep`` uses by default (``slipgait.cluster.executor_for``).
 Cluster start-up and the workers' first import (numba kernels loaded from the cache) are
 excluded: every worker first runs a warm-up task.  Also measured: the round trip of an empty
 task through the same executor (the scheduler's and the client's cost per task), and the time
@@ -169,10 +171,14 @@ def throughput(axes, chunk: int) -> dict:
             ("serial", 1, None),
             ("LocalCluster(1)", 1, "cluster"),
             ("LocalCluster(2)", 2, "cluster"),
+            ("process pool(2)", 2, "pool"),
         ):
             out = tmp / label
             with open_study(study, out) as state:
-                ctx = executor_for(1) if local is None else local_cluster(workers)
+                if local == "cluster":
+                    ctx = local_cluster(workers)
+                else:
+                    ctx = executor_for(1 if local is None else workers)
                 with ctx as ex:
                     noop_s = None
                     if ex is not None:
