@@ -77,6 +77,7 @@ import signal
 import stat
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -166,14 +167,37 @@ def _pid_alive(pid: int) -> bool:
 
 @contextlib.contextmanager
 def signals_blocked() -> Iterator[None]:
-    """SIGINT and SIGTERM held back for the block (``signal.pthread_sigmask``): one that
-    arrives meanwhile is delivered, and raises, once the block has ended."""
-    sigs = {signal.SIGINT, signal.SIGTERM}
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
+    """SIGINT and SIGTERM held back for the block: one that arrives meanwhile is taken, by the
+    handler that was in place, once the block has ended.
+
+    In the main thread the handlers are swapped for one that only records the signal: a mask
+    (``signal.pthread_sigmask``) would not do, because Python runs its handlers in the main
+    thread whichever thread the kernel delivered the signal to, and the threads of numba,
+    OpenBLAS or a watchdog leave it unblocked.  Elsewhere (no handler can be set there) the
+    thread's mask."""
+    sigs = (signal.SIGINT, signal.SIGTERM)
+    if threading.current_thread() is not threading.main_thread():
+        old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, set(sigs))
+        try:
+            yield
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
+        return
+    pending: list[int] = []
+    old = {s: signal.getsignal(s) for s in sigs}
+    for s in sigs:
+        signal.signal(s, lambda signum, frame: pending.append(signum))
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        for s, handler in old.items():
+            signal.signal(s, handler if handler is not None else signal.SIG_DFL)
+        if pending:
+            handler = old[pending[0]]
+            if callable(handler):
+                handler(pending[0], None)
+            elif handler == signal.SIG_DFL:
+                os.kill(os.getpid(), pending[0])
 
 
 # ------------------------------------------------------------------------------ the marker
@@ -524,7 +548,7 @@ def claim_output_directory(
     except OSError as exc:
         raise ConfigError(field, f"cannot create {path.parent}: {exc.strerror}") from None
     with _parent_lock(path.parent, field):
-        if os.path.lexists(path):
+        if os.path.lexists(path) and not _fill_pending(path):
             _check_contents(path, field, replace)  # refused: nothing recovered
         recover_output_directory(path)
         created = False
@@ -616,6 +640,26 @@ def _live(path: Path, pid: int) -> bool:
         pass
     finally:
         os.close(fd)
+    return False
+
+
+def _fill_pending(dest: Path) -> bool:
+    """Whether a killed run left its moves into ``dest`` half done (a complete temporary that
+    fills in place): ``dest`` may then lack its marker until the recovery finishes them."""
+    pattern = _temp_pattern(dest.name)
+    with contextlib.suppress(OSError):
+        for name in os.listdir(dest.parent):
+            m = pattern.match(name)
+            if m and m.group(1) == "tmp":
+                path = dest.parent / name
+                record = read_marker(path)
+                if (
+                    record is not None
+                    and record.get("in_place")
+                    and (path / _COMPLETE).is_file()
+                    and not _live(path, int(m.group(2)))
+                ):
+                    return True
     return False
 
 
@@ -827,18 +871,24 @@ def atomic_directory(
                 if not (isinstance(exc, KeyboardInterrupt) or interrupted()):
                     raise
                 # an interrupt (or the error that compiled code made of one)
-                with signals_blocked():
-                    if on_interrupt is not None and on_interrupt(tmp):
-                        holder = _commit(tmp, dest, field, claim.in_place, tmp_fd)
-                        committed = True
-                        if holder is not None:
-                            shutil.rmtree(holder, ignore_errors=True)
+                holder = None
+                try:
+                    with signals_blocked():
+                        if on_interrupt is not None and on_interrupt(tmp):
+                            holder = _commit(tmp, dest, field, claim.in_place, tmp_fd)
+                            committed = True
+                finally:
+                    if holder is not None:
+                        shutil.rmtree(holder, ignore_errors=True)
                 raise
-            with signals_blocked():
-                holder = _commit(tmp, dest, field, claim.in_place, tmp_fd)
-                committed = True
-            if holder is not None:
-                shutil.rmtree(holder, ignore_errors=True)
+            holder = None
+            try:
+                with signals_blocked():  # a signal is taken once the swap is whole
+                    holder = _commit(tmp, dest, field, claim.in_place, tmp_fd)
+                    committed = True
+            finally:  # the old copy, once the new one is in place (even if a signal came)
+                if holder is not None:
+                    shutil.rmtree(holder, ignore_errors=True)
         except OSError as exc:
             if not committed:
                 shutil.rmtree(tmp, ignore_errors=True)
