@@ -129,9 +129,13 @@ def test_rerun_replaces_existing_dir_and_leaves_no_temporaries(tmp_path):
     out = tmp_path / "hop"
     args = ["hop", "--out", str(out), "--no-figures", "--no-solve", "--hops", "1"]
     assert main(args) == 0
-    (out / "stale.txt").write_text("old")  # inside a directory slipgait wrote: replaced
-    assert main(args) == 0
-    assert not (out / "stale.txt").exists()
+    (out / "figures").mkdir()  # slipgait's own file names, but not written by it: kept
+    (out / "notes.txt").write_text("mine")
+    assert main(args) == 2
+    assert (out / "notes.txt").read_text() == "mine"
+    (out / "notes.txt").unlink()
+    (out / "figures").rmdir()
+    assert main(args) == 0  # only what slipgait wrote: replaced
     assert (out / "summary.json").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["hop"]
 
@@ -249,9 +253,9 @@ def test_missing_config_file(tmp_path, capsys):
 def test_simulation_failure_exits_3_and_keeps_old_output(tmp_path, capsys):
     """Table 2 as printed: the zero dynamics diverges in stance; exit 3, DIR untouched."""
     out = tmp_path / "out"
-    out.mkdir()
-    (out / ".slipgait-output").write_text("{}")  # a directory slipgait wrote
-    (out / "keep.txt").write_text("precious")
+    assert main(["hop", "--no-solve", "--hops", "1", "--no-figures", "--out", str(out)]) == 0
+    before = (out / "summary.json").read_bytes()  # a directory slipgait wrote
+    capsys.readouterr()
     cfg = tmp_path / "t2.toml"
     cfg.write_text(
         "[touchdown]\ntheta = [0.3141592653589793, -0.5235987755982988, "
@@ -262,7 +266,7 @@ def test_simulation_failure_exits_3_and_keeps_old_output(tmp_path, capsys):
     assert code == 3
     assert "zero_dynamics_diverged" in err and "stance at t = 0.053" in err
     assert len(err.strip().splitlines()) == 1
-    assert (out / "keep.txt").read_text() == "precious"
+    assert (out / "summary.json").read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "t2.toml"]
 
 

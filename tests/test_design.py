@@ -372,9 +372,26 @@ def test_a_directory_in_use_is_refused(serial, capsys):
     from slipgait.design.study import load_study
 
     study, out, _ = serial
-    with open_study(load_study(study), out):  # holds the directory's lock
+    code = (
+        "import sys, time\n"
+        "from slipgait.design.run import open_study\n"
+        "from slipgait.design.study import load_study\n"
+        "with open_study(load_study(sys.argv[1]), sys.argv[2]):\n"
+        "    print('held', flush=True)\n"
+        "    time.sleep(120)\n"
+    )
+    holder = subprocess.Popen(
+        [sys.executable, "-c", code, str(study), str(out)], stdout=subprocess.PIPE, text=True
+    )
+    try:
+        assert holder.stdout.readline().strip() == "held"  # another run holds the lock
         assert main(_sweep(study, out, "--workers", "1")) == 2
-    assert "is in use by another running design sweep" in capsys.readouterr().err
+    finally:
+        holder.kill()
+        holder.wait()
+    assert "is being written by another slipgait command" in capsys.readouterr().err
+    with open_study(load_study(study), out):  # in this process, once the other has ended
+        pass
 
 
 # ---------------------------------------------------------------------------- the table

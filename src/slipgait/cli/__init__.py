@@ -84,6 +84,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _main(argv, interrupted) -> int:
+    from slipgait.io.output import claimed_directories
+
+    held = set(claimed_directories())  # a caller's own claims (main() called from Python) stay
     try:
         from slipgait.errors import ConfigError, SimulationFailure
 
@@ -110,7 +113,7 @@ def _main(argv, interrupted) -> int:
     except KeyboardInterrupt:
         status = EXIT_INTERRUPTED
     finally:
-        _release_outputs()
+        _release_outputs(held)
     if interrupted():
         status = EXIT_INTERRUPTED
     if status == EXIT_INTERRUPTED:
@@ -121,13 +124,14 @@ def _main(argv, interrupted) -> int:
     return status
 
 
-def _release_outputs() -> None:
-    """End the command's claims on its output directories (their locks; a reserved directory
-    that nothing was written into is removed): ``slipgait.io.output``."""
-    if "slipgait.io.output" in sys.modules:
-        from slipgait.io.output import release_output_directories
+def _release_outputs(held: set) -> None:
+    """End the claims this command took on its output directories (their locks; a reserved
+    directory that nothing was written into is removed): ``slipgait.io.output``."""
+    from slipgait.io.output import claimed_directories, release_output_directories
 
-        release_output_directories()
+    taken = [p for p in claimed_directories() if p not in held]
+    if taken:
+        release_output_directories(*taken)
 
 
 def _interrupted_early(signum, frame) -> None:

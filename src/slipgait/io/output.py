@@ -95,6 +95,7 @@ __all__ = [
     "check_output_directory",
     "check_output_file",
     "claim_output_directory",
+    "claimed_directories",
     "ensure_output_directory",
     "read_marker",
     "recover_output_directory",
@@ -467,6 +468,7 @@ class _Claim:
     fd: int
     created: bool  # slipgait made D (reserved) for this claim
     in_place: bool  # D is not slipgait's own folder: files are moved into it, never it
+    thread: int = 0  # the thread that claimed it: only that one claims it again
 
 
 _CLAIMS: dict[Path, _Claim] = {}
@@ -539,6 +541,12 @@ def claim_output_directory(
     """
     path = _checked_path(dest, field, in_cwd and not replace)
     if path in _CLAIMS:
+        if _CLAIMS[path].thread != threading.get_ident():
+            raise ConfigError(
+                field,
+                f"{path} is being written by another slipgait command: wait for it to end or "
+                "choose another directory",
+            )
         if replace:
             _check_contents(path, field, True)
         return path
@@ -576,8 +584,13 @@ def claim_output_directory(
             raise
     record = read_marker(path)
     in_place = bool(record.get("in_place")) if record is not None else True
-    _CLAIMS[path] = _Claim(fd, created, in_place)
+    _CLAIMS[path] = _Claim(fd, created, in_place, threading.get_ident())
     return path
+
+
+def claimed_directories() -> list[Path]:
+    """The directories this process claims now (:func:`claim_output_directory`)."""
+    return list(_CLAIMS)
 
 
 def release_output_directories(*paths: Path) -> None:
