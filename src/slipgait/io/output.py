@@ -619,7 +619,15 @@ def register_output(dest: Path) -> None:
     manifest (:func:`atomic_file` does it for every file; call it for a file written another
     way, a figure saved by matplotlib)."""
     dest = Path(dest).absolute()
-    for root in _CLAIMS:
+    with _REGISTER_LOCK:  # a read-modify-write of the marker: one thread at a time
+        _register_locked(dest)
+
+
+_REGISTER_LOCK = threading.Lock()
+
+
+def _register_locked(dest: Path) -> None:
+    for root in list(_CLAIMS):
         try:
             rel = dest.relative_to(root)
         except ValueError:

@@ -29,10 +29,13 @@ def rebuild_report(path: Path) -> list[str]:
     # half done (DIR in .DIR.old-*/, or its complete new copy in .DIR.tmp-*), as a writing
     # command would
     path = claim_output_directory(path, "DIR", replace=False, create=False, in_cwd=True)
-    if read_marker(path) is None:
+    record = read_marker(path)
+    if record is None:
         raise ConfigError(
             "DIR", f"{path} was not written by slipgait (no {MARKER}): refusing to write there"
         )
+    if record.get("role") == "reserved":
+        raise ConfigError("DIR", f"{path} holds no results (its run ended before writing any)")
     chain = None
     if (path / "summary.json").exists():
         if not (path / "config.toml").is_file():
