@@ -568,7 +568,7 @@ def study_cases() -> list[Case]:
         ("chunk-size-int400", f"[study]\nchunk_size = {BIG400}\n" + P, frozenset({0, 2})),
         ("chunk-size-string", "[study]\nchunk_size = '8'\n" + P, BAD),
         ("seed-negative", "[study]\ndesign = 'lhs'\nseed = -1\nsamples = 2\n[parameters]\n'torso.mass' = {min = 0.4, max = 0.6}\n", BAD),
-        ("seed-int400", f"[study]\ndesign = 'lhs'\nseed = {BIG400}\nsamples = 2\n[parameters]\n'torso.mass' = {{min = 0.4, max = 0.6}}\n", BAD),
+        ("seed-int400", f"[study]\ndesign = 'lhs'\nseed = {BIG400}\nsamples = 2\n[parameters]\n'torso.mass' = {{min = 0.4, max = 0.6}}\n", frozenset({0, 2})),
         ("config-number", "[study]\nconfig = 1\n" + P, BAD),
         ("config-empty", "[study]\nconfig = ''\n" + P, BAD),
         ("config-dev-zero", "[study]\nconfig = '/dev/zero'\n" + P, BAD),
@@ -751,8 +751,10 @@ def flag_cases(per_option_default: int = 2) -> list[Case]:
             expect = EXPECT_OVERRIDES.get((opt, label), exp)
             if expect is None:
                 expect = ANY
-            if opt == "--seed" and label in ("2^63", "int400", "neg-huge"):
+            if opt == "--seed" and label == "neg-huge":
                 expect = BAD
+            if opt == "--seed" and label in ("2^63", "int400"):
+                expect = frozenset({0, 2})  # numpy takes a seed of any size
             name = f"flags/{command}/{opt}={label}"
             if name in seen:
                 continue
@@ -828,8 +830,12 @@ def path_cases() -> list[Case]:
                 argv += ("--tls-ca-file", value, "--tls-cert", "f", "--tls-key", "f")
             else:
                 argv = _with(command, opt, values)
+            # root reads a file of mode 000: there "unreadable" may be accepted
+            expect = frozenset({0, 2}) if label == "unreadable" else BAD
             cases.append(
-                Case("paths", f"paths/{command}/{opt}={label}", argv, BAD, _setup(command) + setup)
+                Case(
+                    "paths", f"paths/{command}/{opt}={label}", argv, expect, _setup(command) + setup
+                )
             )
     report_dirs = [
         ("missing", "nope", ()),
