@@ -1,7 +1,8 @@
 """The adversarial suite of issue 25 (benchmarks/adversarial.py): its classifier, its generator,
 and a small sample of its cases run through the same harness.
 
-The full suite (about 680 cases, ~15 minutes with 2 jobs) is run by hand::
+The full suite (680 cases; 31 minutes with 2 jobs on a shared 2-core machine, 2026-12-25) is run
+by hand::
 
     .venv/bin/python benchmarks/adversarial.py --jobs 2
 
@@ -164,6 +165,8 @@ SAMPLE = [
 
 @pytest.mark.slow
 def test_a_sample_of_the_adversarial_cases_passes():
+    """14 cases, one or more per family (~20 s).  On the code of 2026-12-25 the first six
+    failed with a traceback (the bugs of issue 25); the others passed."""
     by_name = {c.name: c for c in adv.all_cases()}
     cases = [by_name[n] for n in SAMPLE]
     results = adv.run_cases(cases, jobs=2)
