@@ -686,7 +686,6 @@ EXPECT_OVERRIDES = {
     ("--steps", "million"): BAD,
     ("--grid", "million"): BAD,
     ("--repeats", "million"): BAD,
-    ("--max-iterations", "million"): BAD,
 }
 
 
