@@ -322,6 +322,22 @@ def _writable_parent(path: Path, field: str) -> None:
         raise ConfigError(field, f"{probe} is not writable")
 
 
+def _probe_write(path: Path, field: str) -> None:
+    """Create and remove a file beside ``path`` (in its nearest existing ancestor): a parent
+    that takes no file (``/proc``, ``/sys``, a read-only mount, even for root, whom
+    ``os.access`` lets through) is refused before the work, not when the result is written."""
+    probe = path.parent
+    while not probe.exists():
+        probe = probe.parent
+    try:
+        fd, name = tempfile.mkstemp(prefix=".slipgait-probe-", dir=probe)
+    except OSError as exc:
+        raise ConfigError(field, f"cannot write into {probe}: {exc.strerror}") from None
+    os.close(fd)
+    with contextlib.suppress(OSError):
+        os.unlink(name)
+
+
 def check_output_file(
     dest: str | os.PathLike, field: str = "--out", signature: str | None = None
 ) -> Path:
@@ -358,6 +374,7 @@ def check_output_file(
                         "or remove it",
                     )
         _writable_parent(path, field)
+        _probe_write(path, field)
     except OSError as exc:
         raise ConfigError(field, f"cannot use {path}: {exc.strerror}") from None
     return path
