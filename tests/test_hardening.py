@@ -332,17 +332,19 @@ def test_sigint_exits_130_and_leaves_the_destination(tmp_path, delay):
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert "Traceback" not in err
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["hop"]
+    assert sorted(p.name for p in tmp_path.iterdir()) in (["hop"], ["hop", "hop.partial"])
     if proc.returncode == 0:  # finished before the signal arrived
         assert delay >= 2.0
         return
     assert proc.returncode == 130, err
     lines = err.strip().splitlines()
-    if lines == ["slipgait: interrupted"]:  # before the hops: DIR as it was
-        assert (out / "summary.json").read_text() == before
-    else:  # amid the hops: the finished ones replace DIR (issue 25, item 6)
-        assert len(lines) == 1 and lines[0].startswith("slipgait: interrupted (hops 0..")
-        assert json.loads((out / "summary.json").read_text())["interrupted"] is True
+    assert (out / "summary.json").read_text() == before  # a complete DIR stays as it was
+    if lines != ["slipgait: interrupted"]:  # amid the hops: they go beside it (issue 25, 6)
+        assert lines == [f"slipgait: interrupted (hops 0..{lines[0].split('..')[1]}"]
+        assert lines[0].endswith(f"written to {tmp_path / 'hop.partial'})")
+        partial = json.loads((tmp_path / "hop.partial" / "summary.json").read_text())
+        assert partial["interrupted"] is True
+        return
 
 
 def test_version_and_bare_command(capsys):

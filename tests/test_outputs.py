@@ -184,6 +184,91 @@ def test_folders_that_look_like_temporaries_are_never_touched(tmp_path, capsys):
     assert main(["report", str(res)]) == 0
 
 
+def test_files_named_like_a_killed_write_are_the_users(tmp_path, capsys):
+    """Only mkstemp's exact form beside a listed file, a plain file, is a killed write's
+    leftover; a user's ``.hops.csv.tmp-backup`` or a folder ``..slipgait-output.tmp-mydata``
+    is foreign (the audit saw both deleted by the next run)."""
+    out = tmp_path / "r1"
+    assert main([*QUICK, "--out", str(out)]) == 0
+    (out / ".summary.json.tmp-backup").write_text("precious")
+    (out / "..slipgait-output.tmp-mydata").mkdir()
+    (out / "..slipgait-output.tmp-mydata" / "thesis.tex").write_text("thesis")
+    (out / ".summary.json.tmp-abcd1234").mkdir()  # the exact form, but a folder
+    capsys.readouterr()
+    assert main([*QUICK, "--out", str(out)]) == 2
+    assert "entries slipgait did not write" in _one_error_line(capsys.readouterr().err)
+    assert (out / ".summary.json.tmp-backup").read_text() == "precious"
+    assert (out / "..slipgait-output.tmp-mydata" / "thesis.tex").read_text() == "thesis"
+    for name in (".summary.json.tmp-backup", "..slipgait-output.tmp-mydata"):
+        os.rename(out / name, tmp_path / name)
+    (out / ".summary.json.tmp-abcd1234").rmdir()
+    (out / ".summary.json.tmp-abcd1234").write_text("{")  # a killed write_json: slipgait's
+    assert main([*QUICK, "--out", str(out)]) == 0
+
+
+def test_a_resumed_fill_keeps_a_file_added_after_the_kill(tmp_path):
+    """A kill amid the moves into a user's folder, then a file dropped into it: the next
+    claim does not move that file out with the old output (the audit saw it deleted); the
+    old output goes back and the new one is kept as D.partial."""
+    dest = tmp_path / "ipx"
+    dest.mkdir()
+    _make(dest, "old")
+    code = """
+import os, sys
+from pathlib import Path
+from slipgait.io import output
+real = os.rename
+def rename(a, b):
+    if Path(b).name == "result" and Path(b).parent.name == "ipx":
+        os._exit(9)  # the old output moved out, nothing new in yet
+    real(a, b)
+output.os.rename = rename
+with output.atomic_directory(sys.argv[1]) as tmp:
+    (tmp / "result").write_text("new")
+    (tmp / "sub").mkdir()
+    (tmp / "sub" / "more").write_text("new")
+"""
+    assert subprocess.run([sys.executable, "-c", code, str(dest)]).returncode == 9
+    (dest / "notes.txt").write_text("my notes")
+    with pytest.raises(ConfigError):  # the user's file stops the replace, after the recovery
+        output.claim_output_directory(dest)
+    output.release_output_directories()
+    assert (dest / "notes.txt").read_text() == "my notes"
+    (dest / "notes.txt").unlink()
+    assert _state(dest) == "old"
+    assert (tmp_path / "ipx.partial" / "result").read_text() == "new"
+
+
+def test_a_reused_process_id_does_not_stop_the_recovery(tmp_path):
+    """A dead run's PID alive again (a container's PID 1, here this process's own): the
+    temporaries are judged by their flock, so the half swap is still finished."""
+    dest = tmp_path / "PR"
+    _make(dest, "old")
+    code = """
+import os, sys
+from slipgait.io import output
+dest = sys.argv[1]
+real = os.replace
+def replace(a, b):
+    real(a, b)
+    if os.fspath(a) == dest:
+        os._exit(9)
+output.os.replace = replace
+with output.atomic_directory(dest) as tmp:
+    (tmp / "result").write_text("new")
+    (tmp / "sub").mkdir()
+    (tmp / "sub" / "more").write_text("new")
+"""
+    assert subprocess.run([sys.executable, "-c", code, str(dest)]).returncode == 9
+    for p in tmp_path.iterdir():  # the dead run's PID becomes this (live) process's
+        head, pid, rest = p.name.split("-", 2) if p.name.startswith(".PR.") else (None,) * 3
+        if head is not None:
+            os.rename(p, tmp_path / f"{head}-{os.getpid()}-{rest}")
+    output.recover_output_directory(dest)
+    assert _state(dest) == "new"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["PR"]
+
+
 # ------------------------------------------------------------ 3, 4: one writer at a time
 _HOLD = """
 import sys, time
@@ -357,7 +442,7 @@ def _start_long_run(tmp_path: Path, out: Path, rows: int = 25) -> subprocess.Pop
 
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
-def test_an_interrupted_long_run_keeps_its_finished_hops(tmp_path, signum):
+def test_an_interrupted_long_run_keeps_its_finished_hops(tmp_path, signum, capsys):
     out = tmp_path / "long"
     proc = _start_long_run(tmp_path, out)
     proc.send_signal(signum)
@@ -372,6 +457,24 @@ def test_an_interrupted_long_run_keeps_its_finished_hops(tmp_path, signum):
     assert summary["interrupted"] is True and summary["hops_completed"] == k
     assert [int(r.split(",")[0]) for r in rows[1:]] == list(range(k))  # whole rows, in order
     assert sorted(p.name for p in tmp_path.iterdir()) == ["long"]
+    assert main(["report", str(out)]) == 0  # the kept folder is a result report reads
+
+
+def test_an_interrupt_never_replaces_a_complete_output(tmp_path):
+    """A Ctrl-C one hop into a rerun keeps the earlier complete output (issue 25, item 1) and
+    its finished hops beside it (item 6), as the audit asked."""
+    out = tmp_path / "long"
+    assert main([*QUICK, "--out", str(out)]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    proc = _start_long_run(tmp_path, out)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130
+    partial = tmp_path / "long.partial"
+    assert err.strip().endswith(f"written to {partial})") and len(err.strip().splitlines()) == 1
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before
+    assert json.loads((partial / "summary.json").read_text())["interrupted"] is True
+    assert read_marker(partial)["role"] == "partial"
 
 
 def test_a_killed_long_run_is_kept_as_partial_by_the_next_run(tmp_path, capsys):
@@ -408,9 +511,10 @@ def test_an_empty_foreign_directory_is_written_into_in_place(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["shared"]
 
 
-def test_a_mount_point_holding_an_output_is_refused(tmp_path, monkeypatch):
-    """A folder on another device than its parent, with an output in it, cannot be renamed:
-    refused before the work (an empty mount point is filled in place, as above)."""
+def test_a_mount_point_is_refused_to_a_replacing_writer(tmp_path, monkeypatch):
+    """A folder on another device than its parent: the output, built beside it, cannot be
+    renamed into it, so a replacing writer refuses it before the work (the audit found an
+    EXDEV traceback); an in-place writer (a sweep, report) writes into it."""
     d = tmp_path / "mnt"
     assert main([*QUICK, "--out", str(d)]) == 0
     real_stat = os.stat
@@ -422,8 +526,9 @@ def test_a_mount_point_holding_an_output_is_refused(tmp_path, monkeypatch):
         return st
 
     monkeypatch.setattr(output.os, "stat", stat)
-    with pytest.raises(ConfigError, match="is a mount point holding an output"):
+    with pytest.raises(ConfigError, match="is a mount point: an output is built beside it"):
         output.check_output_directory(d)
+    output.check_output_directory(d, replace=False)  # written into in place: fine
 
 
 # ------------------------------------------------------------ 12, 13: output paths, disks
@@ -440,9 +545,11 @@ def test_a_full_disk_is_one_line_and_the_output_is_as_it_was(tmp_path, monkeypat
     capsys.readouterr()
     assert main([*QUICK, "--out", str(out)]) == 2
     line = _one_error_line(capsys.readouterr().err)
-    assert "No space left on device" in line and line.endswith(f"{out} is as it was")
+    assert "No space left on device" in line
+    assert line.endswith(f"{out} is as it was; what it had written is kept in {out}.partial")
     assert (out / "summary.json").read_bytes() == before
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["hop"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["hop", "hop.partial"]
+    assert (tmp_path / "hop.partial" / "hops.csv").is_file()  # the streamed hop is not lost
 
 
 def test_report_on_a_read_only_file_system_is_one_line(tmp_path, monkeypatch, capsys):

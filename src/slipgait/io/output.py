@@ -86,7 +86,7 @@ from pathlib import Path
 import numpy as np
 
 from slipgait.errors import ConfigError
-from slipgait.runtime import interrupted, raise_if_interrupted
+from slipgait.runtime import interrupted, note_interrupt, raise_if_interrupted
 
 __all__ = [
     "MARKER",
@@ -245,7 +245,11 @@ def _walk(directory: Path) -> list[str]:
     return sorted(out)
 
 
-_ATOMIC_TEMP = re.compile(r"^\.(.+)\.tmp-[A-Za-z0-9_]+$")
+_ATOMIC_TEMP = re.compile(r"^\.(.+)\.tmp-[a-z0-9_]{8}$")
+"""A temporary that :func:`atomic_file` leaves beside ``NAME`` when it is killed: mkstemp's
+eight characters after ``.NAME.tmp-``."""
+_MARKER_TEMP = re.compile(rf"^\.{re.escape(MARKER)}\.tmp-\d+$")
+"""The temporary of :func:`_write_marker` (``..slipgait-output.tmp-PID``)."""
 
 
 def foreign_entries(directory: Path, record: dict | None) -> list[str]:
@@ -262,13 +266,22 @@ def foreign_entries(directory: Path, record: dict | None) -> list[str]:
         if rel in manifest or rel in folders:
             continue
         head, _, base = rel.rpartition("/")
-        m = _ATOMIC_TEMP.match(base)
-        if m and (f"{head}/{m.group(1)}" if head else m.group(1)) in manifest | {MARKER}:
-            continue
-        if rel.startswith(f".{MARKER}.tmp-"):
-            continue
+        full = Path(directory) / rel
+        if _regular_file(full):  # only a file of exactly these forms is a killed write's
+            m = _ATOMIC_TEMP.match(base)
+            if m and (f"{head}/{m.group(1)}" if head else m.group(1)) in manifest:
+                continue
+            if not head and _MARKER_TEMP.match(base):
+                continue
         foreign.append(rel)
     return foreign
+
+
+def _regular_file(path: Path) -> bool:
+    try:
+        return stat.S_ISREG(os.lstat(path).st_mode)
+    except OSError:
+        return False
 
 
 # ----------------------------------------------------------------------------- path checks
@@ -466,16 +479,18 @@ def _check_existing(path: Path, field: str, replace: bool = True) -> None:
                     f"{path} holds {len(foreign)} entries slipgait did not write ({shown}): "
                     "it is never replaced with them; move them out or choose another directory",
                 )
-        if (entries or record is not None) and not (record or {}).get("in_place"):
+        if replace:
             with contextlib.suppress(OSError):
                 if os.stat(path).st_dev != os.stat(path.parent).st_dev:
                     raise ConfigError(
                         field,
-                        f"{path} is a mount point holding an output: slipgait replaces an "
-                        "output by renaming it; give a folder inside it",
+                        f"{path} is a mount point: an output is built beside it and moved "
+                        "in, which cannot cross file systems; give a folder inside it",
                     )
         if not os.access(path, os.W_OK | os.X_OK):
             raise ConfigError(field, f"{path} is not writable")
+        if not replace:  # written into in place: its parent is not written
+            return
     _writable_parent(path, field)
 
 
@@ -486,6 +501,7 @@ class _Claim:
     created: bool  # slipgait made D (reserved) for this claim
     in_place: bool  # D is not slipgait's own folder: files are moved into it, never it
     thread: int = 0  # the thread that claimed it: only that one claims it again
+    made: list = None  # parents that the claim created (removed with a reserved DIR)
 
 
 _CLAIMS: dict[Path, _Claim] = {}
@@ -538,6 +554,16 @@ def _lock_directory(path: Path, field: str) -> int:
         ) from None
     except OSError:  # no flock on this file system: the claim goes on without the lock
         pass
+    try:  # the lock is on the inode that `path` names now, not one swapped out meanwhile
+        held, named = os.fstat(fd), os.lstat(path)
+        same = (held.st_dev, held.st_ino) == (named.st_dev, named.st_ino)
+    except OSError:
+        same = False
+    if not same:
+        os.close(fd)
+        raise ConfigError(
+            field, f"{path} was replaced by another slipgait command meanwhile: run again"
+        )
     return fd
 
 
@@ -567,41 +593,56 @@ def claim_output_directory(
         if replace:
             _check_contents(path, field, True)
         return path
-    _writable_parent(path, field)
+    if not (os.path.isdir(path) and not replace):  # an in-place DIR's parent is not written
+        _writable_parent(path, field)
+    made = [a for a in [path.parent, *path.parent.parents] if not os.path.lexists(a)]
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ConfigError(field, f"cannot create {path.parent}: {exc.strerror}") from None
+    try:
+        return _claim(path, field, replace, info, create, made)
+    except BaseException:
+        for folder in made:  # the parents this claim made, deepest first, if still empty
+            with contextlib.suppress(OSError):
+                os.rmdir(folder)
+        raise
+
+
+def _claim(path: Path, field: str, replace: bool, info, create: bool, made: list) -> Path:
     with _parent_lock(path.parent, field):
         if os.path.lexists(path) and not _fill_pending(path):
             _check_contents(path, field, replace)  # refused: nothing recovered
         recover_output_directory(path)
         created = False
-        if not os.path.lexists(path):
-            if not create:
-                raise ConfigError(field, f"{path} is not a directory")
+        if not os.path.lexists(path) and not create:
+            raise ConfigError(field, f"{path} is not a directory")
+        with signals_blocked():  # a folder made here gets its marker: never a bare one
+            if not os.path.lexists(path):
+                try:
+                    os.mkdir(path)
+                    created = True
+                except FileExistsError:
+                    pass
+                except OSError as exc:
+                    raise ConfigError(field, f"cannot create {path}: {exc.strerror}") from None
+            fd = _lock_directory(path, field)
             try:
-                os.mkdir(path)
-                created = True
-            except FileExistsError:
-                pass
-            except OSError as exc:
-                raise ConfigError(field, f"cannot create {path}: {exc.strerror}") from None
-        fd = _lock_directory(path, field)
-        try:
-            if created:
-                _apply_umask(path, directory=True)
-                _write_marker(path, {**(info or {}), "role": "reserved", "manifest": []})
-            else:
-                _check_contents(path, field, replace)
-        except BaseException:
-            os.close(fd)
-            if created:
-                shutil.rmtree(path, ignore_errors=True)
-            raise
+                if created:
+                    _apply_umask(path, directory=True)
+                    _write_marker(path, {**(info or {}), "role": "reserved", "manifest": []})
+                else:
+                    _check_contents(path, field, replace)
+            except BaseException as exc:
+                os.close(fd)
+                if created:
+                    shutil.rmtree(path, ignore_errors=True)
+                if isinstance(exc, OSError):  # a full disk, a quota, a read-only mount
+                    raise ConfigError(field, f"cannot write into {path}: {exc.strerror}") from None
+                raise
     record = read_marker(path)
     in_place = bool(record.get("in_place")) if record is not None else True
-    _CLAIMS[path] = _Claim(fd, created, in_place, threading.get_ident())
+    _CLAIMS[path] = _Claim(fd, created, in_place, threading.get_ident(), made)
     return path
 
 
@@ -627,6 +668,8 @@ def release_output_directories(*paths: Path) -> None:
             ):
                 os.unlink(Path(path) / MARKER)
                 os.rmdir(path)
+                for folder in claim.made or []:
+                    os.rmdir(folder)  # deepest first; stops at the first one that holds more
         with contextlib.suppress(OSError):
             os.close(claim.fd)
 
@@ -662,10 +705,11 @@ def _register_locked(dest: Path) -> None:
 
 # -------------------------------------------------------------------------------- recovery
 def _live(path: Path, pid: int) -> bool:
-    """Whether the temporary ``path`` of process ``pid`` may still be in use: its process is
-    alive, or its flock is held."""
-    if _pid_alive(pid):
-        return True
+    """Whether the temporary ``path`` may still be in use: its flock is held (every writer
+    locks its temporary while it builds it).  The process ID in the name is not asked: a dead
+    run's PID may be alive again (a container's PID 1).  A holder is never locked; it is only
+    looked at under the parent's lock, which its swap holds too."""
+    del pid
     try:
         fd = os.open(path, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW)
     except OSError:
@@ -739,6 +783,11 @@ def recover_output_directory(dest: Path) -> None:
         if not m:
             continue
         path = parent / name
+        with contextlib.suppress(OSError):  # a fill killed after its last move: only the flag
+            if os.listdir(path) == [_COMPLETE] and os.path.getsize(path / _COMPLETE) == 0:
+                if not _live(path, int(m.group(2))):
+                    shutil.rmtree(path, ignore_errors=True)
+                    continue
         record = read_marker(path)
         if record is None or _live(path, int(m.group(2))):
             continue
@@ -756,9 +805,12 @@ def recover_output_directory(dest: Path) -> None:
                 os.unlink(dest / _COMPLETE)
             tmps.remove(complete[0])
         elif record.get("in_place") and dest.is_dir():  # the kill came amid the moves
-            used = _fill(tmp, dest, holder, resume=True)
-            shutil.rmtree(used, ignore_errors=True)
-            tmps.remove(complete[0])
+            try:
+                used = _fill(tmp, dest, holder, resume=True)
+                shutil.rmtree(used, ignore_errors=True)
+                tmps.remove(complete[0])
+            except _FillRefused:  # kept below as DIR.partial; dest is the old output again
+                pass
     elif not os.path.lexists(dest):
         for holder in holders:  # no new copy: the old one goes back
             if os.path.isdir(holder / dest.name):
@@ -802,19 +854,29 @@ def _swap(tmp: Path, dest: Path) -> Path | None:
     try:
         os.replace(tmp, dest)
     except BaseException:
-        with contextlib.suppress(OSError):
+        try:
             os.replace(holder / dest.name, dest)
+        except OSError:  # the old copy stays in its holder: the next claim puts it back
+            raise ConfigError(
+                "--out",
+                f"{dest} could not be swapped in; the previous output is kept in {holder}",
+            ) from None
         shutil.rmtree(holder, ignore_errors=True)
         raise
     return holder
 
 
+class _FillRefused(Exception):
+    """A fill resumed after a kill found entries in ``dest`` that are not the old output's."""
+
+
 def _fill(tmp: Path, dest: Path, holder: Path | None = None, resume: bool = False) -> Path:
     """Move the complete ``tmp``'s entries into ``dest``, a directory slipgait did not create
-    (never renamed: its owner, mode and mount stay).  ``dest``'s previous slipgait files go
-    to a holder first (returned, to be removed); the marker moves last.  Safe to resume after
-    a kill (``resume``): while every entry of ``tmp`` is still there, everything in ``dest``
-    is the old output."""
+    (never renamed: its owner and mode stay).  ``dest``'s previous slipgait files (its old
+    manifest's) go to a holder first (returned, to be removed); the marker moves last.  Safe to
+    resume after a kill (``resume``): while every entry of ``tmp`` is still there, nothing new
+    has moved in; an entry of ``dest`` that the old manifest does not list (a file the user
+    added meanwhile) stops it: what had moved out goes back and :class:`_FillRefused` says so."""
     new = [n for n in sorted(os.listdir(tmp)) if n not in (MARKER, _COMPLETE)]
     listed = {m.split("/", 1)[0] for m in (read_marker(tmp) or {}).get("manifest", [])}
     if holder is None:
@@ -822,9 +884,20 @@ def _fill(tmp: Path, dest: Path, holder: Path | None = None, resume: bool = Fals
     old_dir = holder / dest.name
     old_dir.mkdir(exist_ok=True)
     if set(new) >= listed:  # nothing of the new output moved in yet
-        for name in sorted(os.listdir(dest)):
-            if name != MARKER:
-                os.rename(dest / name, old_dir / name)
+        old = read_marker(dest) or read_marker(old_dir) or {}
+        old_top = {m.split("/", 1)[0] for m in old.get("manifest") or []}
+        present = [n for n in sorted(os.listdir(dest)) if n != MARKER]
+        foreign = [
+            n
+            for n in present
+            if n not in old_top and not (_regular_file(dest / n) and _MARKER_TEMP.match(n))
+        ]
+        if foreign:  # (a resume only: a commit checks before it starts)
+            for name in sorted(os.listdir(old_dir)):
+                os.rename(old_dir / name, dest / name)
+            raise _FillRefused(", ".join(foreign[:3]))
+        for name in present:
+            os.rename(dest / name, old_dir / name)
         if os.path.lexists(dest / MARKER):
             os.rename(dest / MARKER, old_dir / MARKER)
     elif not resume:
@@ -832,16 +905,20 @@ def _fill(tmp: Path, dest: Path, holder: Path | None = None, resume: bool = Fals
     for name in new:
         os.rename(tmp / name, dest / name)
     os.rename(tmp / MARKER, dest / MARKER)  # the commit: dest is the new output from here
-    shutil.rmtree(tmp, ignore_errors=True)
+    shutil.rmtree(tmp, ignore_errors=True)  # (a kill here leaves only .complete in it)
     return holder
 
 
-def _commit(tmp: Path, dest: Path, field: str, in_place: bool, tmp_fd: int) -> Path | None:
+def _commit(
+    tmp: Path, dest: Path, field: str, in_place: bool, tmp_fd: int, interrupted: bool = False
+) -> Path | None:
     """Move the complete ``tmp`` into place (signals blocked by the caller); returns the holder
     of the old copy, to be removed.  A ``dest`` that gained foreign files during the run is
     left as it is, and the new output kept as ``D.partial`` (ConfigError saying so)."""
     record = read_marker(tmp) or {}
     record.update(role="complete", manifest=_walk(tmp), in_place=in_place)
+    if interrupted:
+        record["interrupted"] = True
     _write_marker(tmp, record)
     (tmp / _COMPLETE).write_text("", encoding="utf-8")
     try:
@@ -867,10 +944,11 @@ def _commit(tmp: Path, dest: Path, field: str, in_place: bool, tmp_fd: int) -> P
     return holder
 
 
-def _disk_error(exc: OSError, dest: Path, field: str) -> ConfigError:
+def _disk_error(exc: OSError, dest: Path, field: str, kept: str = "") -> ConfigError:
     return ConfigError(
         field,
-        f"cannot write the output: {exc.strerror or exc} (errno {exc.errno}); {dest} is as it was",
+        f"cannot write the output: {exc.strerror or exc} (errno {exc.errno}); "
+        f"{dest} is as it was{kept}",
     )
 
 
@@ -879,16 +957,18 @@ def atomic_directory(
     dest: str | Path,
     info: dict | None = None,
     field: str = "--out",
-    on_interrupt: Callable[[Path], bool] | None = None,
+    on_interrupt: Callable[[Path], str | None] | None = None,
 ) -> Iterator[Path]:
     """Build a directory in a temporary place and move it to ``dest`` when complete.
 
     ``dest`` is claimed first (:func:`claim_output_directory`; ConfigError, exit 2, for a
     destination that may not be replaced); ``info`` goes into the marker.  When the block is
     interrupted (KeyboardInterrupt: SIGINT or SIGTERM), ``on_interrupt(tmp)`` is called with
-    signals blocked; if it returns True, what the block had written (with what it added)
-    takes ``dest``'s place before the interrupt goes on (module docstring).  The claim ends
-    with the block.
+    signals blocked; if it returns a text (what was kept: ``hops 0..K``), what the block had
+    written is kept before the interrupt goes on: it takes ``dest``'s place, or, where
+    ``dest`` holds a complete earlier output, goes to ``D.partial`` beside it (module
+    docstring); the interrupt's line says where.  A full disk while the block writes keeps
+    what it had written the same way.  The claim ends with the block.
     """
     dest = claim_output_directory(dest, field, replace=True, info=info)
     claim = _CLAIMS[dest]
@@ -898,49 +978,67 @@ def atomic_directory(
         except OSError as exc:
             raise ConfigError(field, f"cannot write into {dest.parent}: {exc.strerror}") from None
         tmp_fd = _lock_directory(tmp, field)
-        committed = False
+        done = False  # tmp is in place (or kept aside): never removed from here on
+        holder = None
         try:
-            _apply_umask(tmp, directory=True)
-            _write_marker(tmp, {**(info or {}), "role": "building"})
             try:
+                _apply_umask(tmp, directory=True)
+                _write_marker(tmp, {**(info or {}), "role": "building"})
                 yield tmp
                 raise_if_interrupted()  # an interrupt that compiled code swallowed still counts
             except BaseException as exc:
-                if not (isinstance(exc, KeyboardInterrupt) or interrupted()):
+                full = isinstance(exc, OSError) and exc.errno in _FULL_DISK
+                if not (full or isinstance(exc, KeyboardInterrupt) or interrupted()):
                     raise
-                # an interrupt (or the error that compiled code made of one)
-                holder = None
-                try:
-                    with signals_blocked():
-                        if on_interrupt is not None and on_interrupt(tmp):
-                            holder = _commit(tmp, dest, field, claim.in_place, tmp_fd)
-                            committed = True
-                finally:
-                    if holder is not None:
-                        shutil.rmtree(holder, ignore_errors=True)
+                with signals_blocked():  # an interrupt, its compiled-code form, a full disk
+                    kept = None if full or on_interrupt is None else on_interrupt(tmp)
+                    where = None
+                    if kept is not None and _is_complete_output(dest):
+                        where = _keep_partial(tmp, dest, "interrupted")  # the old one stays
+                    elif kept is not None:
+                        with _parent_lock(dest.parent, field):
+                            holder = _commit(tmp, dest, field, claim.in_place, tmp_fd, True)
+                        where = dest
+                    elif full and _walk(tmp):
+                        where = _keep_partial(tmp, dest, "the disk was full")
+                    done = where is not None
+                    if kept is not None:  # said before a pending signal can raise
+                        note_interrupt(f"{kept} written to {where}")
+                if full:
+                    kept_text = f"; what it had written is kept in {where}" if where else ""
+                    raise _disk_error(exc, dest, field, kept_text) from None
                 raise
-            holder = None
-            try:
-                with signals_blocked():  # a signal is taken once the swap is whole
+            with signals_blocked():  # a signal is taken once the swap is whole
+                with _parent_lock(dest.parent, field):  # no claim sees the swap half done
                     holder = _commit(tmp, dest, field, claim.in_place, tmp_fd)
-                    committed = True
-            finally:  # the old copy, once the new one is in place (even if a signal came)
-                if holder is not None:
-                    shutil.rmtree(holder, ignore_errors=True)
+                done = True
         except OSError as exc:
-            if not committed:
+            if not done:
                 shutil.rmtree(tmp, ignore_errors=True)
             if exc.errno in _FULL_DISK:
                 raise _disk_error(exc, dest, field) from None
             raise
         except BaseException:
-            if not committed:
+            if not done:
                 shutil.rmtree(tmp, ignore_errors=True)
             raise
         finally:
             os.close(tmp_fd)
+            if holder is not None:  # the old copy, once the new one is in place
+                shutil.rmtree(holder, ignore_errors=True)
     finally:
         release_output_directories(dest)
+
+
+def _is_complete_output(dest: Path) -> bool:
+    """Whether ``dest`` holds a complete earlier output (not reserved, not interrupted)."""
+    record = read_marker(dest)
+    return (
+        record is not None
+        and record.get("role") == "output"
+        and not record.get("interrupted")
+        and bool(record.get("manifest"))
+    )
 
 
 def ensure_output_directory(dest: str | Path, info: dict | None = None, field: str = "--out"):

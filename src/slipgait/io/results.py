@@ -57,33 +57,34 @@ __all__ = [
 ]
 
 
-def hop_directory(out_dir: Path):
+def hop_directory(out_dir: Path, config: Config | None = None):
     """The atomic ``slipgait hop`` directory (a context yielding its temporary folder); an
-    interrupted run keeps its finished hops (:func:`keep_finished_hops`)."""
+    interrupted run keeps its finished hops and ``config`` (:func:`keep_finished_hops`)."""
     return atomic_directory(
-        out_dir, {"command": "hop"}, on_interrupt=lambda tmp: keep_finished_hops(tmp, out_dir)
+        out_dir, {"command": "hop"}, on_interrupt=lambda tmp: keep_finished_hops(tmp, config)
     )
 
 
-def keep_finished_hops(tmp: Path, out_dir: Path, table: str = "hops.csv") -> bool:
+def keep_finished_hops(tmp: Path, config: Config | None = None, table: str = "hops.csv"):
     """On an interrupt (SIGINT, SIGTERM) of a run that streams ``table`` into the temporary
     folder ``tmp``: cut a half-written last line, mark ``summary.json`` ``interrupted`` (the
-    one written already, or a new one with the count of hops) and say what was kept in the
-    interrupt's line; True (the folder takes ``out_dir``'s place) when at least one hop had
-    finished.  Called with SIGINT and SIGTERM blocked (slipgait.io.output.atomic_directory)."""
-    from slipgait.runtime import note_interrupt
-
+    one written already, or a new one with the count of hops), write ``config.toml`` (the
+    run's ``config``, so that ``slipgait report`` reads the folder); returns ``hops 0..K``
+    when at least one hop had finished (atomic_directory then keeps the folder), else None.
+    Called with SIGINT and SIGTERM blocked (slipgait.io.output.atomic_directory)."""
     path = tmp / table
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError):
-        return False
+        return None
     text = text[: text.rfind("\n") + 1]
     lines = text.splitlines()
     done = len(lines) - 1
     if done < 1:
-        return False
+        return None
     path.write_text(text, encoding="utf-8")
+    if config is not None and not (tmp / "config.toml").exists():
+        (tmp / "config.toml").write_text(config_to_toml(config), encoding="utf-8")
     summary_path = tmp / "summary.json"
     summary: dict = {}
     with contextlib.suppress(OSError, ValueError):
@@ -97,8 +98,7 @@ def keep_finished_hops(tmp: Path, out_dir: Path, table: str = "hops.csv") -> boo
         " (figures, trajectory and report of a complete run are not written)",
     )
     write_json(summary_path, summary)
-    note_interrupt(f"hops 0..{done - 1} written to {out_dir}")
-    return True
+    return f"hops 0..{done - 1}"
 
 
 def write_hop_directory(out_dir: Path, *args, **kw) -> None:

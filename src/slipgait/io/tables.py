@@ -80,6 +80,13 @@ def read_meta(path: Path, required: str | None = None) -> dict | None:
     return meta
 
 
+def _write_error(path: Path, exc: OSError) -> ConfigError:
+    """A write that the disk refused (full, a quota, read-only): one line; the file as it was."""
+    return ConfigError(
+        "--out", f"cannot write {path}: {exc.strerror or exc}; the rows written so far are kept"
+    )
+
+
 def _unique(rows: list[dict]) -> list[dict]:
     """The first row of each point (its ``index``): a table that an older slipgait let two
     runs append to at once holds every row twice, and is read back once."""
@@ -142,14 +149,17 @@ class ResumableTable:
                 f"{self.path} holds {len(foreign)} rows of a {name} with other arguments or "
                 "another configuration; choose another directory",
             )
-        if old_meta is None:
-            with atomic_file(self.meta_path) as fh:
-                json.dump({"fingerprint": fingerprint, **(meta or {})}, fh)
-        # a new complete file renamed over the old one (without a partial last line)
-        with atomic_file(self.path) as fh:
-            writer = csv.DictWriter(fh, fieldnames=columns, lineterminator="\n")
-            writer.writeheader()
-            writer.writerows(done)
+        try:
+            if old_meta is None:
+                with atomic_file(self.meta_path) as fh:
+                    json.dump({"fingerprint": fingerprint, **(meta or {})}, fh)
+            # a new complete file renamed over the old one (without a partial last line)
+            with atomic_file(self.path) as fh:
+                writer = csv.DictWriter(fh, fieldnames=columns, lineterminator="\n")
+                writer.writeheader()
+                writer.writerows(done)
+        except OSError as exc:
+            raise _write_error(self.path, exc) from None
         self._rows = done
 
     def rows(self) -> list[dict]:
@@ -157,11 +167,15 @@ class ResumableTable:
         return list(self._rows)
 
     def append(self, row: dict) -> dict:
-        """Append ``row`` (missing columns empty), flushed and synced; returns it as str."""
+        """Append ``row`` (missing columns empty), flushed and synced; returns it as str.  A
+        full disk is ConfigError naming ``--out`` (the rows so far stay: resume later)."""
         line = {c: format_cell(row.get(c, "")) for c in self.columns}
-        with self.path.open("a", encoding="utf-8", newline="") as fh:
-            csv.DictWriter(fh, fieldnames=self.columns, lineterminator="\n").writerow(line)
-            fh.flush()
-            os.fsync(fh.fileno())
+        try:
+            with self.path.open("a", encoding="utf-8", newline="") as fh:
+                csv.DictWriter(fh, fieldnames=self.columns, lineterminator="\n").writerow(line)
+                fh.flush()
+                os.fsync(fh.fileno())
+        except OSError as exc:
+            raise _write_error(self.path, exc) from None
         self._rows.append(line)
         return line

@@ -428,7 +428,7 @@ def run_hop_job(
     for name, value in perturb.items():
         start[GAIT_VARIABLES.index(name)] += value
     start_td = TouchdownState(tuple(start[:3]), tuple(start[3:]))
-    with hop_directory(out_dir) as tmp:
+    with hop_directory(out_dir, config) as tmp:
         summary, failure = _run_and_write(
             tmp, out_dir, config, run_problem, start_td, hops, target, feedback, disturbances,
             gait, mult, loop, perturb, start, figures, t_start, t_gait,

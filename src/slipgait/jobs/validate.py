@@ -416,7 +416,7 @@ def run_closed_loop_job(
 
     t_gait = time.perf_counter() - t_gait0
     chain = config.problem.chain
-    keep = lambda tmp: keep_finished_hops(tmp, out_dir)  # noqa: E731 - an interrupt's hops
+    keep = lambda tmp: keep_finished_hops(tmp, config)  # noqa: E731 - an interrupt's hops
     with atomic_directory(out_dir, {"command": command}, on_interrupt=keep) as tmp:
         with hop_stream(tmp / "hops.csv", HOP_COLUMNS) as on_hop:
             run = run_closed_loop(
