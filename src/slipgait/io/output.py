@@ -31,10 +31,11 @@ place when its block completes:
   into an output, a folder of an older slipgait without a manifest) is refused before the work
   (exit 2), and never emptied.  The working directory, its parents, ``/`` and the home
   directory are refused, as are files, devices, pipes, symbolic links and mount points.
-* A directory that slipgait did not create (an empty folder given as ``--out``: a mount point,
-  ``/var/tmp``-like folders with their owner, mode and sticky bit) is never renamed: the new
-  files are moved *into* it (its marker says ``"in_place": true``), and the next run moves its
-  own previous files out again.
+* A directory that slipgait did not create (an empty folder given as ``--out``, with its
+  owner, mode and sticky bit, as ``/var/tmp``) is never renamed: the new files are moved *into*
+  it (its marker says ``"in_place": true``), and the next run moves its own previous files out
+  again.  A mount point is refused to a replacing writer (the output is built beside it and
+  cannot cross file systems); in-place writers write into it.
 * The swap is two renames (``D -> .D.old-PID-XXXXXXXX/D``, then the complete temporary
   ``-> D``), made with SIGINT and SIGTERM blocked, so a Ctrl-C or a SIGTERM during the swap
   is taken once it is complete: the outcome is the old ``D`` intact or the new ``D`` complete.
@@ -42,11 +43,13 @@ place when its block completes:
   copy; the next command that claims ``D`` finishes the swap first.
 * If the block raises, the temporary is removed and ``D`` is untouched; on an interrupt the
   block's ``on_interrupt`` may write a summary of what finished into it, and that partial
-  result then takes ``D``'s place (a run of many hops keeps its finished hops).  A temporary
+  result is kept: in ``D``'s place, or in ``D.partial`` where ``D`` holds a complete earlier
+  output (a run of many hops keeps its finished hops, and never replaces a complete result).  A temporary
   left by a SIGKILL that holds more than its marker is kept as ``D.partial`` (or
   ``D.partial-2``, ...) by the next command for ``D``, which says so in a warning line.
 * A disk that fills up (ENOSPC, EDQUOT) or a read-only file system while the output is built
-  is one line (exit 2) saying that ``D`` is as it was.
+  is one line (exit 2) saying that ``D`` is as it was (and that what was written is kept in
+  ``D.partial``).
 * Files and folders get the permissions the user's umask gives (``tempfile`` makes them
   private, 0600/0700).
 
