@@ -76,7 +76,6 @@ import hashlib
 import itertools
 import json
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -92,6 +91,7 @@ from slipgait.io.config import (
     config_to_toml,
     default_config,
     load_config,
+    parse_toml,
     read_input_text,
 )
 
@@ -184,16 +184,23 @@ def _check_value(where: str, name: str, value: float) -> None:
 def _number(where: str, value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ConfigError(where, f"expected a number, got {type(value).__name__} {value!r}")
+    try:
+        value = float(value)
+    except OverflowError:  # an integer of hundreds of digits
+        raise ConfigError(where, "number too large for a float") from None
     if not math.isfinite(value):
         raise ConfigError(where, f"must be finite, got {value}")
-    return float(value)
+    return value
 
 
-def _integer(where: str, value: Any, low: int) -> int:
+def _integer(where: str, value: Any, low: int, high: int | None = None) -> int:
     if isinstance(value, bool) or not isinstance(value, int):
         raise ConfigError(where, f"expected a whole number, got {value!r}")
     if value < low:
         raise ConfigError(where, f"must be at least {low}, got {value}")
+    if high is not None and value > high:
+        shown = value if value < 10**20 else "more than 1e20"
+        raise ConfigError(where, f"must be at most {high}, got {shown}")
     return value
 
 
@@ -248,7 +255,7 @@ def _grid_values(where: str, value: Any) -> tuple[float, ...]:
                 where, f"a grid range needs exactly from, to and steps, got {sorted(value)}"
             )
         lo, hi = _number(f"{where}.from", value["from"]), _number(f"{where}.to", value["to"])
-        steps = _integer(f"{where}.steps", value["steps"], 1)
+        steps = _integer(f"{where}.steps", value["steps"], 1, MAX_POINTS)  # before linspace
         vals = tuple(float(v) for v in np.linspace(lo, hi, steps))
     else:
         raise ConfigError(
@@ -444,13 +451,15 @@ def study_from_dict(data: Mapping, base_dir: Path | None = None, source: str = "
     if design == "lhs":
         if "samples" not in head:
             raise ConfigError("study.samples", "a Latin hypercube needs a number of samples")
-        samples = _integer("study.samples", head["samples"], 1)
-        seed = _integer("study.seed", head.get("seed", 0), 0)
+        samples = _integer("study.samples", head["samples"], 1, MAX_POINTS)
+        seed = _integer("study.seed", head.get("seed", 0), 0, 2**63 - 1)
     else:
         for key in ("samples", "seed"):
             if key in head:
                 raise ConfigError(f"study.{key}", 'only for design = "lhs"')
-    chunk_size = _integer("study.chunk_size", head.get("chunk_size", DEFAULT_CHUNK_SIZE), 1)
+    chunk_size = _integer(
+        "study.chunk_size", head.get("chunk_size", DEFAULT_CHUNK_SIZE), 1, MAX_POINTS
+    )
 
     free = head.get("free")
     if free is not None:
@@ -542,6 +551,12 @@ def study_from_dict(data: Mapping, base_dir: Path | None = None, source: str = "
             "a gait at a speed or hop height chooses its flight time (every gait variable is "
             "free); give gait.flight_time only in studies without gait.speed / gait.hop_height",
         )
+    if not axes:  # an empty study file, or one with [fixed] only
+        raise ConfigError(
+            "parameters",
+            "a study needs at least one varied parameter ([parameters], e.g. "
+            '"torso.mass" = [0.4, 0.5, 0.6]); see `slipgait design sweep --help`',
+        )
     study = Study(
         design,
         tuple(axes),
@@ -587,12 +602,7 @@ def load_study(path: str | Path) -> Study:
     """Read and validate a study file; ConfigError (``--study`` or the field) if it is bad."""
     path = Path(path)
     text = read_input_text(path, "--study")  # a pipe, /dev/zero, a huge file: exit 2
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError("--study", f"malformed TOML in {path}: {exc}") from None
-    except RecursionError:
-        raise ConfigError("--study", f"{path} nests tables or arrays too deeply") from None
+    data = parse_toml(text, "--study", str(path))  # too deep, malformed, ...: exit 2
     return study_from_dict(data, path.parent, text)
 
 

@@ -370,18 +370,38 @@ _SECTION_TYPES: dict[str, tuple[type, ...]] = {
 """Section -> the dataclasses whose options it holds (their keys are distinct)."""
 
 
-def _coerce(where: str, opt: Option, value: Any) -> Any:
-    """The TOML value as the option's kind (an integer where a number is asked becomes a float;
-    a number too large for a float is an error, not an OverflowError)."""
-    if opt.kind is float and isinstance(value, int) and not isinstance(value, bool):
+MAX_EXACT_INT = 2**53
+"""An integer beyond this is refused where an integer is asked (a float loses its digits)."""
+
+
+def _too_large(value: int) -> str:
+    """The reason for an integer too large to use, without converting it to text (Python
+    refuses ``str`` of an integer over 4300 digits)."""
+    digits = int(abs(value).bit_length() * 0.30103) + 1
+    return f"an integer of about {digits} digits"
+
+
+def _number(where: str, opt: Option, value: Any) -> Any:
+    """An integer where a number (a float, or an option of several types) is asked: a float,
+    or a ConfigError when it has no float (an OverflowError otherwise, in every check)."""
+    if isinstance(value, bool) or not isinstance(value, int):
+        return value
+    if opt.kind is float or (opt.kind is object and abs(value) > MAX_EXACT_INT):
         try:
             return float(value)
         except OverflowError:
-            raise ConfigError(where, f"number too large: {str(value)[:20]}...") from None
+            raise ConfigError(where, f"number too large: {_too_large(value)}") from None
+    return value
+
+
+def _coerce(where: str, opt: Option, value: Any) -> Any:
+    """The TOML value as the option's kind (an integer where a number is asked becomes a float;
+    a number too large for a float is an error, not an OverflowError)."""
+    value = _number(where, opt, value)
     if opt.kind is float and isinstance(value, float) and not math.isfinite(value):
         raise ConfigError(where, f"must be finite, got {value}")
-    if opt.kind is int and isinstance(value, int) and abs(value) > 2**53:
-        raise ConfigError(where, f"integer too large: {str(value)[:20]}...")
+    if opt.kind is int and isinstance(value, int) and abs(value) > MAX_EXACT_INT:
+        raise ConfigError(where, f"integer too large: {_too_large(value)}")
     if opt.kind is list or isinstance(opt.default, (list, tuple)):
         if not isinstance(value, list):
             raise ConfigError(where, f"expected a list, got {type(value).__name__} {value!r}")
@@ -393,10 +413,10 @@ def _coerce(where: str, opt: Option, value: Any) -> Any:
         for i, v in enumerate(value):
             if isinstance(v, (list, dict)):
                 raise ConfigError(f"{where}[{i}]", f"expected a value, got {type(v).__name__}")
+            if isinstance(v, int) and not isinstance(v, bool) and abs(v) > MAX_EXACT_INT:
+                raise ConfigError(f"{where}[{i}]", f"integer too large: {_too_large(v)}")
             if numbers and (isinstance(v, bool) or not isinstance(v, (int, float))):
                 raise ConfigError(f"{where}[{i}]", f"expected a number, got {v!r}")
-            if numbers and isinstance(v, int) and abs(v) > 2**53:
-                raise ConfigError(f"{where}[{i}]", f"integer too large: {str(v)[:20]}...")
             if numbers and not math.isfinite(v):
                 raise ConfigError(f"{where}[{i}]", f"must be finite, got {v}")
             if names and not isinstance(v, str):
@@ -585,12 +605,16 @@ def apply_override(data: dict, assignment: str) -> None:
     key = key.strip()
     if not sep or not key or any(not part for part in key.split(".")):
         raise ConfigError("--set", f"expected KEY=VALUE with a dotted KEY, got {assignment!r}")
+    check_toml_text(key, "--set", f"the key {key[:40]!r}")
+    check_toml_text(text, "--set", f"the value of {key[:40]}")
     try:
         value = tomllib.loads(f"v = {text.strip()}")["v"]
     except tomllib.TOMLDecodeError:
         value = text.strip()
     except RecursionError:
         raise ConfigError("--set", f"{key}: the value nests arrays or tables too deeply") from None
+    except ValueError:  # int('9' * 5000): Python's limit on an integer's digits
+        raise ConfigError(key, "number too large: more than 4300 digits") from None
     parts = key.split(".")
     node: Any = data
     for i, part in enumerate(parts[:-1]):
@@ -656,15 +680,58 @@ def read_input_text(path: str | Path, field: str, max_bytes: int = MAX_CONFIG_BY
         raise ConfigError(field, f"{path} is not UTF-8 text") from None
 
 
-def _read_toml(path: str | Path) -> dict:
-    text = read_input_text(path, "--config")
-    path = Path(path)
+MAX_KEY_DEPTH = 16
+"""Most parts of one dotted TOML key (``a.b.c`` has 3).  The schema's deepest key has 3
+(``links.torso.mass``; a study's quoted ``"torso.mass"`` is one part): a deeper key is no
+configuration, and tomllib's time and memory grow with the square of a key's depth (a 60 kB
+key of 30,000 parts takes 3.5 GB)."""
+MAX_TOML_KEYS = 20_000
+"""Most ``=`` signs in one TOML text (key/value pairs, inline tables included): the full
+configuration has about 100 keys, a study file a few per parameter."""
+
+_QUOTED = re.compile(r'"[^"\n]*"|\'[^\'\n]*\'')
+"""A quoted key (or string) on one line: one part of a key, whatever dots it holds."""
+_DOTTED_KEY = re.compile(
+    rf"(?<![A-Za-z0-9_-])[A-Za-z0-9_-]++(?:[ \t]*+\.[ \t]*+[A-Za-z0-9_-]++){{{MAX_KEY_DEPTH},}}"
+)
+"""A run of more than MAX_KEY_DEPTH key parts joined by dots, once each quoted part is one
+letter (a float or a date has one dot).  Each attempt starts at a word's start and never backs
+off (possessive repeats): the scan is linear in the text."""
+
+
+def check_toml_text(text: str, field: str, what: str) -> None:
+    """Refuse, before tomllib reads it, a TOML text whose keys are too deep or too many
+    (:data:`MAX_KEY_DEPTH`, :data:`MAX_TOML_KEYS`): a linear scan of the text.  ``what``
+    names the text in the reason (a file, a --set value)."""
+    keys = text.count("=")
+    if keys > MAX_TOML_KEYS:
+        raise ConfigError(field, f"{what} has {keys} '=' signs (at most {MAX_TOML_KEYS} keys)")
+    if "." in text and _DOTTED_KEY.search(_QUOTED.sub("q", text)) is not None:
+        raise ConfigError(
+            field,
+            f"{what} has a dotted key of more than {MAX_KEY_DEPTH} parts: no configuration key "
+            "is that deep",
+        )
+
+
+def parse_toml(text: str, field: str, what: str) -> dict:
+    """``tomllib.loads(text)`` with every way it can fail as ConfigError naming ``field``:
+    too deep or too many keys (:func:`check_toml_text`), malformed TOML, nesting too deep,
+    an integer of more than 4300 digits."""
+    check_toml_text(text, field, what)
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError("--config", f"malformed TOML in {path}: {exc}") from None
+        raise ConfigError(field, f"malformed TOML in {what}: {exc}") from None
     except RecursionError:
-        raise ConfigError("--config", f"{path} nests tables or arrays too deeply") from None
+        raise ConfigError(field, f"{what} nests tables or arrays too deeply") from None
+    except ValueError as exc:  # int('9' * 5000): Python's limit on an integer's digits
+        raise ConfigError(field, f"a number in {what} is too large: {exc}") from None
+
+
+def _read_toml(path: str | Path) -> dict:
+    text = read_input_text(path, "--config")
+    return parse_toml(text, "--config", str(Path(path)))
 
 
 def load_config(path: str | Path | None = None, overrides: list[str] | None = None) -> Config:
