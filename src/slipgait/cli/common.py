@@ -3,10 +3,18 @@
 from __future__ import annotations
 
 import math
+import os
 
 from slipgait.errors import ConfigError
 
-__all__ = ["add_config_options", "check_count", "check_finite"]
+__all__ = [
+    "add_config_options",
+    "check_count",
+    "check_finite",
+    "check_seed",
+    "check_workers",
+    "max_workers",
+]
 
 MAX_HOPS = 10_000
 """Most hops one command simulates (gait.hops has the same bound)."""
@@ -27,6 +35,61 @@ def check_count(value: int | None, option: str, lo: int, hi: int) -> None:
 def check_finite(value: float | None, option: str) -> None:
     if value is not None and not math.isfinite(value):
         raise ConfigError(option, f"must be finite, got {value}")
+
+
+WORKERS_PER_CORE = 4
+"""``--workers`` is at most this many per core (:func:`max_workers`)."""
+
+
+def max_workers() -> int:
+    """The most ``--workers`` a command takes: :data:`WORKERS_PER_CORE` x ``os.cpu_count()``
+    (at least 4).  The local work is CPU-bound (compiled hop evaluations), so workers beyond
+    the cores only queue, while each costs memory (a thread's stack and buffers; a process of
+    the embedded dask cluster about 150 MB): ``--workers 1000000`` took 6.7 GB in 6 s."""
+    return WORKERS_PER_CORE * max(os.cpu_count() or 1, 1)
+
+
+def check_workers(args) -> None:
+    """``--workers`` (and, where the command has them, ``--scheduler`` and the ``--tls-*``
+    files) as :mod:`slipgait.cluster` will take them, before any work: at least 1, at most
+    :func:`max_workers`, not with ``--scheduler``, the TLS files all three and only with a
+    scheduler.  (The scheduler's address and the files themselves are checked when it
+    connects.)"""
+    workers = getattr(args, "workers", None)
+    if workers is not None:
+        if isinstance(workers, bool) or workers < 1:
+            raise ConfigError("--workers", f"must be at least 1, got {workers}")
+        top = max_workers()
+        if workers > top:
+            raise ConfigError(
+                "--workers",
+                f"must be at most {top} ({WORKERS_PER_CORE} per core, {os.cpu_count() or 1} "
+                f"cores here: the work is CPU-bound), got {workers}",
+            )
+    scheduler = getattr(args, "scheduler", None)
+    if scheduler is not None and workers is not None:
+        raise ConfigError(
+            "--workers", "give --workers or --scheduler, not both (the cluster has its own)"
+        )
+    files = [getattr(args, k, None) for k in ("tls_ca_file", "tls_cert", "tls_key")]
+    if any(f is not None for f in files):
+        if not all(f is not None for f in files):
+            raise ConfigError("--tls-ca-file", "give --tls-ca-file, --tls-cert and --tls-key")
+        if scheduler is None:
+            raise ConfigError("--tls-ca-file", "TLS files are for a --scheduler connection")
+
+
+MAX_SEED = 2**63 - 1
+"""The largest ``--seed`` (numpy's generators take any integer >= 0; a seed is stored in
+summary.json, where a 64-bit integer is what every reader keeps exactly)."""
+
+
+def check_seed(value: int | None, option: str = "--seed") -> None:
+    """A random seed: an integer within [0, 2**63 - 1] (numpy refuses a negative one, only
+    when the first random number is drawn: after the gait solve)."""
+    if value is not None and not 0 <= value <= MAX_SEED:
+        shown = value if abs(value) < 10**20 else ("-" if value < 0 else "") + "1e20 or more"
+        raise ConfigError(option, f"must be an integer within [0, 2**63 - 1], got {shown}")
 
 
 def add_config_options(parser) -> None:

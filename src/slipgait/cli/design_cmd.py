@@ -96,10 +96,12 @@ def _describe(args) -> str:
 
 
 def run_design_sweep(args: argparse.Namespace) -> int:
+    from slipgait.cli.common import check_workers
     from slipgait.cluster import executor_from_args
     from slipgait.design.run import finalize, open_study, run_chunks
     from slipgait.design.study import load_study
 
+    check_workers(args)  # before the study's reference gait is solved
     study = load_study(args.study)
     out = Path(args.out or f"results/design-{Path(args.study).stem}")
     with open_study(study, out) as state:

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
-from slipgait.cli.common import add_config_options, check_count, check_finite
+from slipgait.cli.common import add_config_options, check_count, check_finite, check_workers
+from slipgait.errors import ConfigError
 from slipgait.io.config import load_config
 
 
@@ -122,6 +124,7 @@ def run_sweep_cmd(args: argparse.Namespace) -> int:
     from slipgait.analysis.families import SweepSpec, sweep_values
     from slipgait.jobs.gait import run_sweep_job
 
+    check_workers(args)
     check_count(args.steps, "--steps", 1, 10_000)
     check_finite(args.start, "--from")
     check_finite(args.stop, "--to")
@@ -172,11 +175,11 @@ def run_library_cmd(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.progress import Progress
 
-    from slipgait.errors import ConfigError
     from slipgait.jobs.library import library_speeds, run_library_job
 
-    if args.workers is not None and args.workers < 1:
-        raise ConfigError("--workers", f"must be at least 1, got {args.workers}")
+    check_workers(args)
+    for option in ("hop_height", "clearance"):
+        check_finite(getattr(args, option), f"--{option.replace('_', '-')}")
     config = load_config(args.config, args.set)
     request = request_from(config, args)
     speeds = library_speeds(args.start, args.stop, args.step)
@@ -245,11 +248,22 @@ def optimize_table(result: dict) -> str:
     return "\n".join(lines)
 
 
+MAX_OPTIMIZE_ITERATIONS = 10_000
+"""Most SLSQP iterations of ``gait optimize`` (each a gait solve's worth of hops; the default
+100 converges)."""
+
+
 def run_optimize_cmd(args: argparse.Namespace) -> int:
     from slipgait.analysis.optimize import InfeasibleOptimum
     from slipgait.cluster import executor_from_args
     from slipgait.jobs.gait import run_optimize_job
 
+    check_workers(args)
+    check_count(args.max_iterations, "--max-iterations", 1, MAX_OPTIMIZE_ITERATIONS)
+    for option in ("friction_limit", "torque_limit"):
+        value = getattr(args, option)
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise ConfigError(f"--{option.replace('_', '-')}", f"must be positive, got {value}")
     config = load_config(args.config, args.set)
     try:
         with executor_from_args(args) as executor:

@@ -158,7 +158,7 @@ def run(args: argparse.Namespace) -> int:
         noise[0], noise[1], args.seed, _events(args.push, "--push", 2),
         _events(args.ground_step, "--ground-step", 1), args.known_steps,
     )  # fmt: skip
-    schedule = parse_schedule(args.speed_schedule) if args.speed_schedule else None
+    schedule = None if args.speed_schedule is None else parse_schedule(args.speed_schedule)
     if schedule and (args.speed is not None or args.gait):
         raise ConfigError("--speed-schedule", "sets the speeds: drop --speed / --gait")
     if args.ramp_rate is not None and not schedule:

@@ -236,7 +236,13 @@ def _feed_forward_settings(args):
     if args.friction is not None:
         contact = replace(contact, friction=args.friction)
     over["contact"] = contact
-    return ReplaySettings(**over)
+    try:
+        return ReplaySettings(**over)
+    except ConfigError as exc:  # a value from the command line: name its option
+        key = exc.field.removeprefix("mujoco.")
+        if key in over and key != "contact":
+            raise ConfigError(f"--{key}", exc.reason) from None
+        raise
 
 
 def closed_loop_settings(args):
@@ -394,6 +400,9 @@ def _run_closed_loop(args) -> int:
     if args.gait is not None:
         load_gait(args.gait, config.problem.chain.n)
     total = sum(k for _, k in schedule) if schedule else (args.hops or 10)
+    from slipgait.jobs.validate import check_mujoco_work
+
+    check_mujoco_work(config, total, settings.timestep)  # before the progress bar
     bar, tick = _progress_bar(total)
     with bar:
         summary = run_closed_loop_job(

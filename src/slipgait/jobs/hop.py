@@ -121,8 +121,15 @@ SCHEDULE_STEP = 0.05
 """m/s: the gaits (and gains) of a speed schedule are designed every this much speed."""
 
 
-def parse_schedule(text: str) -> list[tuple[float, int]]:
-    """``"0.2:20,1.0:40,0.2:20"`` -> [(0.2, 20), (1.0, 40), (0.2, 20)] (m/s, hops)."""
+MAX_SCHEDULE_HOPS = 10_000
+"""Most hops of a speed schedule, in all: ``--hops``'s (and gait.hops') bound."""
+
+
+def parse_schedule(text: str, max_hops: int = MAX_SCHEDULE_HOPS) -> list[tuple[float, int]]:
+    """``"0.2:20,1.0:40,0.2:20"`` -> [(0.2, 20), (1.0, 40), (0.2, 20)] (m/s, hops); at most
+    ``max_hops`` hops in all."""
+    if not text.strip():
+        raise ConfigError("--speed-schedule", "empty: expected SPEED:HOPS items")
     out = []
     for item in text.split(","):
         speed, sep, count = item.partition(":")
@@ -135,8 +142,11 @@ def parse_schedule(text: str) -> list[tuple[float, int]]:
         if not sep or not (np.isfinite(v) and abs(v) <= 3.0) or not 1 <= n <= 100_000:
             raise ConfigError("--speed-schedule", f"expected SPEED:HOPS items, got {item!r}")
         out.append((v, n))
-    if not out:
-        raise ConfigError("--speed-schedule", "empty")
+    total = sum(n for _, n in out)
+    if total > max_hops:
+        raise ConfigError(
+            "--speed-schedule", f"{total} hops in all: at most {max_hops} (as --hops)"
+        )
     return out
 
 
@@ -390,6 +400,10 @@ def run_hop_job(
     if schedule:
         stabilize = True
         hops = sum(n for _, n in schedule)
+        if hops > MAX_SCHEDULE_HOPS:
+            raise ConfigError(
+                "--speed-schedule", f"{hops} hops in all: at most {MAX_SCHEDULE_HOPS}"
+            )
         config = replace(config, request=replace(config.request, speed=schedule[0][0]))
     hops = gopt.hops if hops is None else hops
     check_work(config, hops)

@@ -16,6 +16,7 @@ Two controllers (``--controller``):
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import replace
@@ -65,6 +66,35 @@ the approach's velocity loop (1/s; 200 1/s converged only 20-40 % within the ~2 
 approach)."""
 
 
+MAX_HOPS = 1000
+"""Most hops of one MuJoCo run (``--hops``, and a ``--speed-schedule`` in all)."""
+MIN_TIMESTEP = 1e-6
+"""s: MuJoCo's finest step (``--timestep``); the stiffest contact needs 5e-5 s."""
+MAX_MUJOCO_STEPS = 50_000_000
+"""Most MuJoCo steps a run may need at worst (about 4,000 steps per second of wall time here:
+3.5 hours).  1,000 hops at the feed-forward replay's 5e-5 s are 3e7 at worst; the closed
+loop's default 5e-4 s, 3e6."""
+
+
+def check_mujoco_work(config: Config, hops: int, timestep: float) -> None:
+    """Refuse, before any work, a MuJoCo run whose step count could pass MAX_MUJOCO_STEPS:
+    ``hops`` x (simulation.max_stance_time + max_flight_time) / ``timestep`` (a hop lasts at
+    most that long, as :func:`slipgait.jobs.hop.check_work` counts it).  ConfigError naming
+    ``--timestep``."""
+    if not (math.isfinite(timestep) and MIN_TIMESTEP <= timestep):
+        raise ConfigError("--timestep", f"must be at least {MIN_TIMESTEP:g} s, got {timestep!r}")
+    opt = config.problem.options
+    span = opt.max_stance_time + opt.max_flight_time
+    steps = hops * span / timestep
+    if steps > MAX_MUJOCO_STEPS:
+        raise ConfigError(
+            "--timestep",
+            f"{timestep:g} s x {hops} hops of up to {span:g} s (simulation.max_stance_time + "
+            f"max_flight_time) = {steps:.3g} MuJoCo steps, above the limit of "
+            f"{MAX_MUJOCO_STEPS:.3g}: a larger timestep, fewer hops or shorter time limits",
+        )
+
+
 def run_validate_job(
     config: Config,
     out_dir: Path,
@@ -84,6 +114,7 @@ def run_validate_job(
             progress(line)
 
     check_output_directory(out_dir)
+    check_mujoco_work(config, hops, min(settings.timestep, settings.stance_timestep))
     gait_source: dict = {"file": gait_path} if gait_path else {"solved": True}
     if gait_path:
         td, flight_time = load_gait(gait_path, config.problem.chain.n)
@@ -113,7 +144,7 @@ def parse_speed_schedule(text: str) -> list[tuple[float, int]]:
     ``slipgait hop --speed-schedule`` reads it."""
     from slipgait.jobs.hop import parse_schedule
 
-    return parse_schedule(text)
+    return parse_schedule(text, MAX_HOPS)
 
 
 class _Cached:
@@ -361,6 +392,10 @@ def run_closed_loop_job(
     if speed is not None and gait_path is not None:
         raise ConfigError("--speed", "solves for a gait: drop --gait")
     settings = ClosedLoopSettings() if settings is None else settings
+    if schedule is None and hops is not None and hops < 1:
+        raise ConfigError("--hops", f"must be at least 1, got {hops}")
+    total = sum(n for _, n in schedule) if schedule is not None else (10 if hops is None else hops)
+    check_mujoco_work(config, total, settings.timestep)  # before any gait is solved
     loop_speed = loop_design = None
     if straight_landing is None:
         straight_landing = feedback_design is None

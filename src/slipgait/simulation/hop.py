@@ -115,10 +115,15 @@ class Disturbances:
     known_steps: bool = False
 
     def __post_init__(self) -> None:
-        for name in ("noise_theta", "noise_dtheta"):
+        # the command line's --noise RAD RAD_S (slipgait hop) gives both
+        for name, what in (("noise_theta", "RAD (angles)"), ("noise_dtheta", "RAD_S (rates)")):
             v = getattr(self, name)
             if not (math.isfinite(v) and 0.0 <= v <= 1.0):
-                raise ConfigError(f"--{name.replace('_', '-')}", f"must lie in [0, 1], got {v}")
+                raise ConfigError("--noise", f"{what}: must lie in [0, 1], got {v}")
+        seed = self.seed
+        integer = isinstance(seed, (int, np.integer)) and not isinstance(seed, bool)
+        if not (integer and 0 <= seed < 2**63):
+            raise ConfigError("--seed", f"must be an integer within [0, 2**63 - 1], got {seed}")
         for k, dv in self.pushes.items():
             if len(dv) != 2 or not all(math.isfinite(c) and abs(c) <= 5.0 for c in dv):
                 raise ConfigError("--push", f"hop {k}: a velocity change (vx, vy) within 5 m/s")

@@ -123,7 +123,8 @@ class SlipToolkitOptions:
         default=20000,
         metadata={
             "unit": "",
-            "doc": "step budget of one stance of the fast engine (integration_failed beyond it)",
+            "doc": "step budget of one stance of the fast engine (integration_failed beyond it; "
+            "at most 1000000)",
         },
     )
 
@@ -143,8 +144,11 @@ class SlipToolkitOptions:
             raise ConfigError(
                 f"{_PREFIX}.max_steps", f"must be a whole number, got {self.max_steps!r}"
             )
-        if self.max_steps < 1:
-            raise ConfigError(f"{_PREFIX}.max_steps", f"must be >= 1, got {self.max_steps!r}")
+        if not 1 <= self.max_steps <= MAX_STEPS:
+            shown = self.max_steps if abs(self.max_steps) < 10**20 else "an integer over 1e20"
+            raise ConfigError(
+                f"{_PREFIX}.max_steps", f"must be an integer within [1, {MAX_STEPS}], got {shown}"
+            )
 
     def tolerances(self, engine: str) -> tuple[float, float]:
         """(rtol, atol) for ``engine``: the given ones, else that engine's defaults."""
@@ -156,6 +160,11 @@ class SlipToolkitOptions:
     def to_dict(self) -> dict[str, Any]:
         """The fields as a JSON-ready dict (None for the defaults left unset)."""
         return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+MAX_STEPS = 1_000_000
+"""Largest ``max_steps``: a recorded stance holds max_steps + 2 rows of 5 numbers, allocated
+up front (40 MB here; 1e9 asked for 40 GB).  The default is 20,000."""
 
 
 def _positive(name: str, value: Any) -> None:

@@ -149,8 +149,9 @@ class ClosedLoopSettings:
 
     def __post_init__(self) -> None:
         dt = self.timestep
-        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and 0 < dt <= 1e-3):
-            raise ConfigError("--timestep", f"must lie in (0, 1e-3] s, got {dt!r}")
+        # 1e-6 s: 500 x finer than the default; a finer step only multiplies the work
+        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and 1e-6 <= dt <= 1e-3):
+            raise ConfigError("--timestep", f"must lie in [1e-06, 0.001] s, got {dt!r}")
         if 2 * dt > self.contact.time_constant:
             raise ConfigError(
                 "--timestep",

@@ -176,6 +176,11 @@ class ReplaySettings:
                 raise ConfigError(f"mujoco.{key}", f"must be a finite number >= 0, got {v!r}")
         if self.timestep > 1e-4 or self.stance_timestep > 1e-4:
             raise ConfigError("mujoco.timestep", "must be 1e-4 s or finer")
+        for key in ("timestep", "stance_timestep"):  # a finer step only multiplies the work
+            if getattr(self, key) < 1e-6:
+                raise ConfigError(
+                    f"mujoco.{key}", f"must lie in [1e-06, 0.0001] s, got {getattr(self, key)!r}"
+                )
         if 2 * self.timestep > self.contact.time_constant:
             raise ConfigError(
                 "mujoco.contact.solref",
