@@ -189,20 +189,54 @@ def write_closed_loop_outputs(
     write_json(tmp / "validation.json", summary)
 
 
-def _vector(data: dict, key: str, n: int, path: str) -> tuple[float, ...]:
-    value = data.get(key)
+def _what(value) -> str:
+    """``int 3``, ``str 'a'``, ``list of 2``: what a gait.json field holds, for its error
+    (no Python internals, and no megabyte of text)."""
+    if isinstance(value, (list, dict)):
+        kind = "list" if isinstance(value, list) else "object"
+        return f"{'an' if kind == 'object' else 'a'} {kind} of {len(value)}"
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return f"{str(value).lower()}"
+    if isinstance(value, int) and abs(value) > 2**53:
+        return "an integer too large for a float"
+    shown = repr(value[:40]) if isinstance(value, str) else repr(value)
+    return f"{type(value).__name__} {shown}"
+
+
+def _finite_number(value) -> float | None:
+    """``value`` as a finite float, or None (a bool, a string, an integer of 400 digits,
+    NaN: none is a number of a gait)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    try:
+        v = float(value)
+    except OverflowError:
+        return None
+    return v if math.isfinite(v) else None
+
+
+def _numbers(value, n: int, where: str, path: str) -> tuple[float, ...]:
+    """A gait.json list of ``n`` finite numbers; ConfigError ``--gait`` naming the file, the
+    field and what it holds otherwise."""
     if not isinstance(value, list) or len(value) != n:
         raise ConfigError(
-            "--gait", f"{path}: touchdown_state.{key}: expected a list of {n} numbers"
+            "--gait", f"{path}: {where}: expected a list of {n} numbers, got {_what(value)}"
         )
     out = []
-    for v in value:
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+    for i, v in enumerate(value):
+        x = _finite_number(v)
+        if x is None:
             raise ConfigError(
-                "--gait", f"{path}: touchdown_state.{key}: not a finite number: {v!r}"
+                "--gait", f"{path}: {where}[{i}]: expected a finite number, got {_what(v)}"
             )
-        out.append(float(v))
+        out.append(x)
     return tuple(out)
+
+
+def _vector(data: dict, key: str, n: int, path: str) -> tuple[float, ...]:
+    return _numbers(data.get(key), n, f"touchdown_state.{key}", path)
 
 
 MAX_GAIT_BYTES = 16 << 20
@@ -221,6 +255,8 @@ def _read_gait_json(path) -> object:
         raise ConfigError("--gait", f"cannot read {path}: {exc}") from None
     except RecursionError:
         raise ConfigError("--gait", f"{path} nests objects or arrays too deeply") from None
+    except ValueError:  # int('9' * 5000): Python's limit on an integer's digits
+        raise ConfigError("--gait", f"{path}: a number of more than 4300 digits") from None
 
 
 def load_gait_problem(path: str | Path, base: HopProblem) -> HopProblem:
@@ -230,14 +266,25 @@ def load_gait_problem(path: str | Path, base: HopProblem) -> HopProblem:
     prof = data.get("flight_profile")
     problem = base
     if prof is not None:
-        try:
-            profile = FlightProfile(
-                prof["kind"], tuple(prof["early_offset_rad"]), tuple(prof["late_offset_rad"])
+        if not isinstance(prof, dict):
+            raise ConfigError(
+                "--gait", f"{path}: flight_profile: expected an object, got {_what(prof)}"
             )
-        except (KeyError, TypeError) as exc:
-            raise ConfigError("--gait", f"{path}: flight_profile: {exc}") from None
+        kind = prof.get("kind")
+        if not isinstance(kind, str):
+            raise ConfigError(
+                "--gait", f"{path}: flight_profile.kind: expected a name, got {_what(kind)}"
+            )
+        early, late = (
+            _numbers(prof.get(k), 2, f"flight_profile.{k}", str(path))
+            for k in ("early_offset_rad", "late_offset_rad")
+        )
+        try:
+            profile = FlightProfile(kind, early, late)
         except ConfigError as exc:
-            raise ConfigError("--gait", f"{path}: flight_profile: {exc.reason}") from None
+            field = exc.field.rsplit(".", 1)[-1]  # the option's name -> gait.json's key
+            field = {"profile": "kind"}.get(field, f"{field}_rad")
+            raise ConfigError("--gait", f"{path}: flight_profile.{field}: {exc.reason}") from None
         problem = replace(problem, profile=profile)
     if tf is None:
         raise ConfigError("--gait", f"{path}: flight_time_s: missing")
@@ -251,17 +298,21 @@ def load_gait(path: str | Path, n: int = 3) -> tuple[TouchdownState, float | Non
     """
     path = Path(path)
     data = _read_gait_json(path)
-    if not isinstance(data, dict) or not isinstance(data.get("touchdown_state"), dict):
-        raise ConfigError("--gait", f"{path}: touchdown_state: missing (expected an object)")
+    if not isinstance(data, dict):
+        raise ConfigError("--gait", f"{path}: expected a JSON object, got {_what(data)}")
+    if not isinstance(data.get("touchdown_state"), dict):
+        got = "missing" if "touchdown_state" not in data else _what(data["touchdown_state"])
+        raise ConfigError("--gait", f"{path}: touchdown_state: expected an object, got {got}")
     tds = data["touchdown_state"]
     td = TouchdownState(
         _vector(tds, "theta_rad", n, str(path)), _vector(tds, "dtheta_rad_s", n, str(path))
     )
     tf = data.get("flight_time_s")
-    if tf is not None and (
-        isinstance(tf, bool)
-        or not isinstance(tf, (int, float))
-        or not (math.isfinite(tf) and tf > 0)
-    ):
-        raise ConfigError("--gait", f"{path}: flight_time_s: must be a positive number, got {tf!r}")
-    return td, None if tf is None else float(tf)
+    if tf is not None:
+        x = _finite_number(tf)
+        if x is None or not x > 0:
+            raise ConfigError(
+                "--gait", f"{path}: flight_time_s: expected a positive number, got {_what(tf)}"
+            )
+        tf = x
+    return td, tf
