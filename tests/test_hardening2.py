@@ -1,0 +1,425 @@
+"""Hardening, round two (issue 25, items 11-14): sizes bounded, no traceback where a one-line
+exit 2 belongs, every argument checked before any work, no silent or wrong messages.
+
+In-process through :func:`slipgait.cli.main` where the behaviour allows; a subprocess where
+it needs one (the peak memory of a deep TOML key).  "Before any work" is checked by making
+the gait solve and the simulation fail the test if they are reached.
+"""
+
+from __future__ import annotations
+
+import json
+import resource
+import subprocess
+import sys
+
+import pytest
+
+from slipgait.cli import main
+from slipgait.errors import ConfigError
+
+BIG = "9" * 400  # a 400-digit integer: no float holds it
+
+
+def one_error_line(capsys, field: str) -> str:
+    """The single stderr line of a failed command, which names ``field``."""
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    head = f"slipgait: error: {field}"
+    assert lines[0].startswith(head) and lines[0][len(head)] in ":[", err  # or one entry
+    assert "Traceback" not in err
+    return lines[0]
+
+
+@pytest.fixture
+def no_work(monkeypatch):
+    """Any gait solve or simulation of a hop fails the test: the check must come first."""
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("the work started before the arguments were checked")
+
+    import slipgait.analysis.library as library
+    import slipgait.design.run as design_run
+    import slipgait.jobs.hop as hop
+    import slipgait.jobs.library as jobs_library
+    import slipgait.jobs.validate as validate
+
+    for module, name in (
+        (hop, "find_periodic_gait"),
+        (hop, "run_hops"),
+        (hop, "given_gait"),
+        (library, "find_gait"),
+        (jobs_library, "find_periodic_gait"),
+        (design_run, "open_study"),
+        (validate, "_gait_at"),
+    ):
+        monkeypatch.setattr(module, name, forbidden)
+
+
+# ====================================================================== 11: sizes bounded
+DEEP_KEY = "a" + ".a" * 30_000 + " = 1\n"  # 60 kB: 3.5 GB in tomllib before the bound
+
+
+def test_a_deeply_dotted_toml_key_is_refused_before_tomllib_in_little_memory(tmp_path):
+    cfg = tmp_path / "deep.toml"
+    cfg.write_text(DEEP_KEY)
+    code = (
+        "import resource, sys\n"
+        "from slipgait.cli import main\n"
+        f"status = main(['hop', '--config', {str(cfg)!r}, '--out', {str(tmp_path / 'o')!r}])\n"
+        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n"
+        "sys.exit(status)\n"
+    )
+    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    peak_kb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.startswith("slipgait: error: --config: "), proc.stderr
+    assert "dotted key of more than 16 parts" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+    assert int(proc.stdout.split()[-1]) < 1_000_000  # KiB: under 1 GB
+    assert max(before, peak_kb) < 1_000_000
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        DEEP_KEY,
+        "[" + "t." * 40 + "x]\n",  # a table header
+        "[[" + "t." * 40 + "x]]\n",  # an array of tables
+        "x = {" + "a." * 40 + "b = 1}\n",  # inside an inline table
+        '"q".' * 30 + "z = 1\n",  # quoted parts count as parts
+        "k = 1\n" * 20_001,  # too many keys
+    ],
+)
+def test_too_deep_or_too_many_keys_are_one_line_naming_the_file(tmp_path, capsys, text):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(text)
+    assert main(["hop", "--config", str(cfg), "--out", str(tmp_path / "o")]) == 2
+    one_error_line(capsys, "--config")
+
+
+def test_deep_keys_in_a_set_value_and_a_study_file_are_refused(tmp_path, capsys, no_work):
+    value = "{" + "a." * 30_000 + "b = 1}"
+    assert main(["hop", "--set", f"gait.speed={value}", "--out", str(tmp_path / "o")]) == 2
+    one_error_line(capsys, "--set")
+    study = tmp_path / "s.toml"
+    study.write_text("[parameters]\n" + "p." * 30_000 + "x = [1.0]\n")
+    assert main(["design", "sweep", "--study", str(study), "--out", str(tmp_path / "d")]) == 2
+    one_error_line(capsys, "--study")
+
+
+def test_no_valid_configuration_is_refused_by_the_key_scan(tmp_path):
+    from slipgait.io.config import check_toml_text, default_config_toml, load_config
+
+    check_toml_text(default_config_toml(), "--config", "default")
+    # the documented shapes: dotted keys, floats, dates, quoted dots, dotted comments
+    cfg = tmp_path / "ok.toml"
+    cfg.write_text(
+        "links.torso.mass = 0.5\n"
+        "[gait]\nspeed = 1.5e-1\n"
+        "[touchdown]\ntheta = [0.1, -0.5, 0.03]\n"
+        '# a comment with a.b.c.d.e.f.g.h and "quoted.text.with.many.dots.in.it.a.b.c.d.e.f"\n'
+    )
+    assert load_config(cfg).problem.chain.links[-1].mass == 0.5
+    check_toml_text(
+        '[parameters]\n"torso.mass" = [0.4, 0.5]\n"slip.stiffness_per_mass" = '
+        "{from = 2500.0, to = 3500.0, steps = 5}\n"
+        "stamp = 1979-05-27T07:32:00.999\nurl = 'http://a.b.c.d.e.f.g.h.i.j.k.l.m.n.o.p.q.r'\n",
+        "--study",
+        "s",
+    )
+
+
+def test_workers_are_bounded_before_any_work(tmp_path, capsys, no_work):
+    from slipgait.cli.common import max_workers
+
+    top = max_workers()
+    study = tmp_path / "s.toml"
+    study.write_text("[parameters]\n'torso.mass' = [0.4, 0.5]\n")
+    commands = [
+        ["gait", "library", "--from", "0", "--to", "0"],
+        ["gait", "sweep", "--parameter", "hop-height", "--from", "0.01", "--to", "0.02"],
+        ["gait", "optimize", "--objective", "work"],
+        ["design", "sweep", "--study", str(study)],
+    ]
+    for command in commands:
+        for bad in ("1000000", str(top + 1), "0", "-3"):
+            argv = command + ["--workers", bad, "--out", str(tmp_path / "o")]
+            assert main(argv) == 2, argv
+            line = one_error_line(capsys, "--workers")
+            assert ("at most" in line) == (int(bad) > 0), line
+    assert not (tmp_path / "o").exists()
+
+
+def test_workers_with_a_scheduler_and_partial_tls_files_are_refused_up_front(
+    tmp_path, capsys, no_work
+):
+    study = tmp_path / "s.toml"
+    study.write_text("[parameters]\n'torso.mass' = [0.4, 0.5]\n")
+    base = ["design", "sweep", "--study", str(study), "--out", str(tmp_path / "o")]
+    assert main(base + ["--workers", "2", "--scheduler", "tcp://127.0.0.1:1"]) == 2
+    one_error_line(capsys, "--workers")
+    assert main(base + ["--tls-ca-file", "ca.pem"]) == 2
+    one_error_line(capsys, "--tls-ca-file")
+
+
+def test_a_speed_schedule_has_the_bound_of_hops_in_all(tmp_path, capsys, no_work):
+    out = str(tmp_path / "o")
+    assert main(["hop", "--speed-schedule", "0.2:100000,0.3:100000", "--out", out]) == 2
+    line = one_error_line(capsys, "--speed-schedule")
+    assert "200000 hops in all: at most 10000" in line
+    assert main(["hop", "--speed-schedule", "0.2:5000,0.3:5001", "--out", out]) == 2
+    one_error_line(capsys, "--speed-schedule")
+    from slipgait.jobs.hop import parse_schedule
+
+    assert sum(n for _, n in parse_schedule("0.2:5000,0.3:5000")) == 10_000
+    with pytest.raises(ConfigError, match="at most 1000"):  # validate's --hops bound
+        from slipgait.jobs.validate import parse_speed_schedule
+
+        parse_speed_schedule("0.2:600,1.0:600")
+
+
+def test_run_hop_job_refuses_a_schedule_over_the_bound(tmp_path, no_work):
+    from slipgait.io.config import default_config
+    from slipgait.jobs.hop import run_hop_job
+
+    with pytest.raises(ConfigError) as err:
+        run_hop_job(default_config(), tmp_path / "o", schedule=[(0.2, 6000), (0.3, 6000)])
+    assert err.value.field == "--speed-schedule"
+
+
+def test_slip_toolkit_max_steps_is_bounded(tmp_path, capsys):
+    for bad in ("1000000000", "0", BIG):
+        argv = ["slip", "fixed-point", "--set", f"slip_toolkit.max_steps={bad}"]
+        assert main(argv) == 2
+        one_error_line(capsys, "slip_toolkit.max_steps")
+    from slipgait.slip.options import MAX_STEPS, SlipToolkitOptions
+
+    assert SlipToolkitOptions(max_steps=MAX_STEPS).max_steps == MAX_STEPS
+
+
+def _mujoco():
+    return pytest.importorskip("mujoco")
+
+
+@pytest.mark.parametrize("controller", ["closed-loop", "feed-forward"])
+@pytest.mark.parametrize("timestep", ["1e-12", "0", "-1e-4", "nan", "2e-3"])
+def test_validate_timestep_is_bounded_before_any_work(
+    tmp_path, capsys, no_work, controller, timestep
+):
+    _mujoco()
+    argv = ["validate", "--engine", "mujoco", "--controller", controller]
+    argv += [f"--timestep={timestep}", "--out", str(tmp_path / "o")]
+    assert main(argv) == 2
+    one_error_line(capsys, "--timestep")
+
+
+def test_validate_checks_the_mujoco_steps_before_any_work(tmp_path, capsys, no_work):
+    _mujoco()
+    argv = ["validate", "--engine", "mujoco", "--timestep", "1e-6", "--hops", "1000"]
+    assert main(argv + ["--out", str(tmp_path / "o")]) == 2
+    line = one_error_line(capsys, "--timestep")
+    assert "MuJoCo steps, above the limit" in line
+    from slipgait.io.config import default_config
+    from slipgait.jobs.validate import check_mujoco_work
+
+    check_mujoco_work(default_config(), 1000, 5e-5)  # the replay's default: accepted
+    check_mujoco_work(default_config(), 1000, 5e-4)  # the closed loop's default
+
+
+# ============================================== 12: no traceback where an exit 2 belongs
+FLOAT_KEYS = [
+    "gait.speed",
+    "gait.hop_height",
+    "gait.torque_limit",
+    "gait.clearance",
+    "flight.duration",
+    "flight.hold_time",
+    "simulation.max_step",
+    "slip.stiffness_per_mass",
+    "controller.kp",
+    "output.sample_rate_hz",
+    "control.landing_speed",
+    "slip_toolkit.rtol",
+    "slip_toolkit.atol",
+    "slip_toolkit.h_max",
+    "slip_toolkit.max_stance_time",
+    "links.torso.mass",
+    "gravity",
+]
+
+
+def _every_number_key():
+    from slipgait.io.config import _SECTION_TYPES, RobotOptions
+    from slipgait.schema import options_of
+
+    keys = [o.key for o in options_of(RobotOptions)]
+    for section, classes in _SECTION_TYPES.items():
+        for cls in classes:
+            for opt in options_of(cls):
+                if opt.kind in (float, object, int):
+                    keys.append(f"{section}.{opt.key}")
+    return keys
+
+
+@pytest.mark.parametrize("key", sorted(set(FLOAT_KEYS + _every_number_key())))
+def test_a_400_digit_integer_in_any_number_option_is_one_line(tmp_path, key, no_work):
+    from slipgait.io.config import load_config
+
+    with pytest.raises(ConfigError) as err:
+        load_config(None, [f"{key}={BIG}"])
+    assert err.value.field == key, err.value
+    assert "too large" in err.value.reason or "must" in err.value.reason
+    section, _, name = key.rpartition(".")
+    cfg = tmp_path / "c.toml"
+    if section in ("", "links.torso"):
+        cfg.write_text(f"[links.torso]\nmass = {BIG}\n" if section else f"{name} = {BIG}\n")
+    else:
+        cfg.write_text(f"[{section}]\n{name} = {BIG}\n")
+    with pytest.raises(ConfigError) as err:
+        load_config(cfg)
+    assert err.value.field in (key, "links.torso.mass")
+
+
+@pytest.mark.parametrize(
+    "assignment",
+    [
+        f"gait.speed={BIG}",
+        f"flight.duration={BIG}",
+        f"flight.target_theta=[0.1, 0.2, {BIG}]",
+        f"touchdown.theta=[0.1, 0.2, {BIG}]",
+        "gait.speed=" + "9" * 5000,  # beyond Python's 4300 digits of int()
+    ],
+)
+def test_huge_integers_through_set_and_cli_are_exit_2(tmp_path, capsys, no_work, assignment):
+    assert main(["hop", "--set", assignment, "--out", str(tmp_path / "o")]) == 2
+    one_error_line(capsys, assignment.split("=")[0])
+
+
+def test_a_5000_digit_integer_in_a_config_file_is_exit_2(tmp_path, capsys, no_work):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[gait]\nspeed = " + "9" * 5000 + "\n")
+    assert main(["hop", "--config", str(cfg), "--out", str(tmp_path / "o")]) == 2
+    one_error_line(capsys, "--config")
+
+
+@pytest.mark.parametrize("seed", ["-1", str(2**63), BIG])
+def test_a_bad_seed_is_refused_before_the_gait_solve(tmp_path, capsys, no_work, seed):
+    argv = ["hop", "--stabilize", "--noise", "1e-3", "0", "--seed", seed]
+    assert main(argv + ["--out", str(tmp_path / "o")]) == 2
+    one_error_line(capsys, "--seed")
+
+
+GOOD_TD = {"theta_rad": [0.31, -0.52, 0.03], "dtheta_rad_s": [5.66, -11.64, 7.89]}
+
+
+@pytest.mark.parametrize(
+    ("text", "where"),
+    [
+        (json.dumps(["a", "b"]), "expected a JSON object, got a list of 2"),
+        (json.dumps({"touchdown_state": ["x", "y"]}), "touchdown_state: expected an object"),
+        (
+            json.dumps({"touchdown_state": {"theta_rad": ["a", "b", "c"], "dtheta_rad_s": []}}),
+            "touchdown_state.theta_rad[0]: expected a finite number, got str 'a'",
+        ),
+        (
+            json.dumps({"touchdown_state": {"theta_rad": 5, "dtheta_rad_s": [1, 2, 3]}}),
+            "touchdown_state.theta_rad: expected a list of 3 numbers, got int 5",
+        ),
+        (
+            '{"touchdown_state": {"theta_rad": [' + BIG + ', 1, 2], "dtheta_rad_s": [1, 2, 3]}}',
+            "touchdown_state.theta_rad[0]: expected a finite number, got an integer too large",
+        ),
+        ('{"touchdown_state": {"theta_rad": [' + "9" * 5000 + "]}}", "more than 4300 digits"),
+        (
+            json.dumps({"touchdown_state": GOOD_TD, "flight_time_s": "0.1"}),
+            "flight_time_s: expected a positive number, got str '0.1'",
+        ),
+        (
+            '{"touchdown_state": ' + json.dumps(GOOD_TD) + ', "flight_time_s": ' + BIG + "}",
+            "flight_time_s: expected a positive number",
+        ),
+        (
+            json.dumps(
+                {
+                    "touchdown_state": GOOD_TD,
+                    "flight_time_s": 0.1,
+                    "flight_profile": {"kind": "cubic", "early_offset_rad": 3},
+                }
+            ),
+            "flight_profile.early_offset_rad: expected a list of 2 numbers, got int 3",
+        ),
+        (
+            json.dumps({"touchdown_state": GOOD_TD, "flight_time_s": 0.1, "flight_profile": 7}),
+            "flight_profile: expected an object, got int 7",
+        ),
+        (
+            json.dumps(
+                {"touchdown_state": GOOD_TD, "flight_time_s": 0.1, "flight_profile": {"kind": 1}}
+            ),
+            "flight_profile.kind: expected a name, got int 1",
+        ),
+        (
+            json.dumps(
+                {
+                    "touchdown_state": GOOD_TD,
+                    "flight_time_s": 0.1,
+                    "flight_profile": {
+                        "kind": "septic",
+                        "early_offset_rad": [0, 0],
+                        "late_offset_rad": [0, 0],
+                    },
+                }
+            ),
+            "flight_profile.kind: expected one of",
+        ),
+    ],
+)
+def test_every_gait_json_field_error_names_the_field_and_what_was_expected(
+    tmp_path, capsys, no_work, text, where
+):
+    gait = tmp_path / "gait.json"
+    gait.write_text(text)
+    assert main(["hop", "--gait", str(gait), "--out", str(tmp_path / "o")]) == 2
+    line = one_error_line(capsys, "--gait")
+    assert where in line, line
+    assert "object is not" not in line and "Error" not in line
+
+
+def test_an_empty_study_file_is_exit_2(tmp_path, capsys, no_work):
+    for text in ("", "[study]\n", "[fixed]\n'torso.mass' = 0.5\n"):
+        study = tmp_path / "empty.toml"
+        study.write_text(text)
+        argv = ["design", "sweep", "--study", str(study), "--out", str(tmp_path / "o")]
+        assert main(argv + ["--workers", "1"]) == 2
+        one_error_line(capsys, "parameters")
+
+
+@pytest.mark.parametrize(
+    ("text", "field"),
+    [
+        (f"[parameters]\n'torso.mass' = [0.4, {BIG}]\n", "parameters.torso.mass[1]"),
+        (
+            "[parameters]\n'torso.mass' = {from = 0.4, to = 0.6, steps = 1000000000}\n",
+            "parameters.torso.mass.steps",
+        ),
+        (
+            "[study]\ndesign = 'lhs'\nsamples = 100000000000\n"
+            "[parameters]\n'torso.mass' = {min = 0.4, max = 0.6}\n",
+            "study.samples",
+        ),
+        (f"[study]\nchunk_size = {BIG}\n[parameters]\n'torso.mass' = [0.4]\n", "study.chunk_size"),
+        (
+            f"[parameters]\n'torso.mass' = [0.4]\n[fixed]\n'gait.speed' = {BIG}\n",
+            "fixed.gait.speed",
+        ),
+    ],
+)
+def test_study_sizes_and_huge_numbers_are_one_line(tmp_path, capsys, no_work, text, field):
+    study = tmp_path / "s.toml"
+    study.write_text(text)
+    argv = ["design", "sweep", "--study", str(study), "--out", str(tmp_path / "o")]
+    assert main(argv + ["--workers", "1"]) == 2
+    one_error_line(capsys, field)
