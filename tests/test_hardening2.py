@@ -423,3 +423,87 @@ def test_study_sizes_and_huge_numbers_are_one_line(tmp_path, capsys, no_work, te
     argv = ["design", "sweep", "--study", str(study), "--out", str(tmp_path / "o")]
     assert main(argv + ["--workers", "1"]) == 2
     one_error_line(capsys, field)
+
+
+# ======================================================= 13: every argument before the work
+def test_design_sweep_workers_0_is_refused_before_the_reference_gait(tmp_path, capsys, no_work):
+    study = tmp_path / "s.toml"
+    study.write_text("[parameters]\n'torso.mass' = [0.4, 0.5]\n")
+    argv = ["design", "sweep", "--study", str(study), "--out", str(tmp_path / "o")]
+    assert main(argv + ["--workers", "0"]) == 2
+    one_error_line(capsys, "--workers")
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize(
+    ("argv", "field"),
+    [
+        (["hop", "--seed", "-1", "--noise", "1e-3", "0"], "--seed"),
+        (["hop", "--speed-schedule", ""], "--speed-schedule"),
+        (["hop", "--speed-schedule", "0.2:2", "--ramp-rate", "2"], "--ramp-rate"),
+        (["hop", "--noise", "2", "0"], "--noise"),
+        (["hop", "--push", "1:9,0"], "--push"),
+        (["gait", "optimize", "--objective", "work", "--max-iterations", "0"], "--max-iterations"),
+        (
+            ["gait", "optimize", "--objective", "work", "--max-iterations", "100000000"],
+            "--max-iterations",
+        ),
+        (["gait", "optimize", "--objective", "work", "--friction-limit", "-1"], "--friction-limit"),
+        (["gait", "optimize", "--objective", "work", "--torque-limit", "nan"], "--torque-limit"),
+        (["gait", "library", "--clearance", "inf"], "--clearance"),
+        (["gait", "library", "--step", "1e-9"], "--step"),
+        (["compare", "--repeats", "0"], "--repeats"),
+    ],
+)
+def test_argument_checks_come_before_any_work(tmp_path, capsys, no_work, argv, field):
+    assert main(argv + ["--out", str(tmp_path / "o")]) == 2
+    one_error_line(capsys, field)
+
+
+# =========================================================== 14: silent or wrong messages
+def test_a_failing_perturbed_run_exits_3_after_writing_its_hops(tmp_path, capsys):
+    out = tmp_path / "p"
+    argv = ["hop", "--perturb", "dtheta3=0.01", "--hops", "12", "--no-figures", "--out", str(out)]
+    assert main(argv) == 3
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("slipgait: simulation failed: hop "), err
+    summary = json.loads((out / "summary.json").read_text())
+    failure, done = summary["failure"], summary["hops_completed"]
+    assert failure is not None and failure["hop"] == done >= 1
+    assert f"(hops 0..{done - 1} written to {out})" in err[0]
+    assert summary["perturbation"]["failure"] is not None
+    # the failure's time is the hop's, not the run's (README "Exit 3"): the failing hop starts
+    # after the last row of the hops written
+    import csv
+
+    with (out / "trajectory.csv").open() as fh:
+        last_t = float(list(csv.DictReader(fh))[-1]["t"])
+    assert 0.0 <= failure["time_s"] < last_t
+    assert failure["time_s"] < 0.5  # one hop's flight, not 4 hops' time
+    assert f"at t = {failure['time_s']:.6g} s" in err[0]
+
+
+def test_failure_time_is_counted_from_the_start_of_its_hop():
+    """simulate_hops_until_failure, the multi-hop runner of every command: hop k's failure at
+    the same point of its hop as the first hop's reports the same time."""
+    import numpy as np
+
+    from slipgait.errors import SimulationFailure
+    from slipgait.simulation.hop import _since_hop_start
+
+    exc = SimulationFailure("no_touchdown", "flight", 1.25, "m", np.zeros(6))
+    exc.hop = 3
+    rebased = _since_hop_start(exc, 1.0)
+    assert rebased.time == pytest.approx(0.25) and rebased.hop == 3
+    assert "flight at t = 0.25 s" in str(rebased)
+
+
+def test_noise_errors_name_the_real_option(tmp_path, capsys):
+    from slipgait.simulation.hop import Disturbances
+
+    with pytest.raises(ConfigError) as err:
+        Disturbances(noise_theta=2.0)
+    assert err.value.field == "--noise" and "RAD" in err.value.reason
+    assert main(["hop", "--noise", "0", "5", "--out", str(tmp_path / "o")]) == 2
+    line = one_error_line(capsys, "--noise")
+    assert "--noise-theta" not in line and "RAD_S" in line

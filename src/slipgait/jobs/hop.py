@@ -447,7 +447,7 @@ def run_hop_job(
             tmp, out_dir, config, run_problem, start_td, hops, target, feedback, disturbances,
             gait, mult, loop, perturb, start, figures, t_start, t_gait,
         )  # fmt: skip
-    if failure is not None and not perturb:  # the completed hops are on disk: now exit 3
+    if failure is not None:  # the completed hops are on disk (--perturb too): now exit 3
         done = summary["hops_completed"]
         failure.args = (f"{failure.args[0]} (hops 0..{done - 1} written to {out_dir})",)
         raise failure

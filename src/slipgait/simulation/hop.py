@@ -251,6 +251,21 @@ def simulate_hops_until_failure(
         return _hops_until_failure(problem, hops, target, feedback, disturbances, on_hop, keep)
 
 
+def _since_hop_start(exc: SimulationFailure, t0: float) -> SimulationFailure:
+    """``exc`` with its time counted from the start of its hop (``t0``, s on the run's clock,
+    where the engines count it): the time the error line and summary.json give (README,
+    "Exit 3")."""
+    if t0 == 0.0 or not math.isfinite(exc.time) or type(exc) is not SimulationFailure:
+        return exc
+    rebased = SimulationFailure(
+        exc.kind, exc.phase, exc.time - t0, exc.message, exc.state, exc.labels
+    )
+    for key, value in vars(exc).items():  # what a caller set on it (none in the engines)
+        if key not in vars(rebased):
+            setattr(rebased, key, value)
+    return rebased.with_traceback(exc.__traceback__)
+
+
 def _hops_until_failure(problem, hops, target, feedback, disturbances, on_hop, keep):
     chain = problem.chain
     target = problem.flight_target if target is None else target
@@ -299,6 +314,7 @@ def _hops_until_failure(problem, hops, target, feedback, disturbances, on_hop, k
             )
             hop = get_engine(problem.options.engine).hop(hop_problem, t0, foot_x, ground)
         except SimulationFailure as exc:
+            exc = _since_hop_start(exc, t0)
             exc.hop = k
             exc.args = (f"hop {k}: {exc.args[0]}",)
             return results, exc
@@ -306,7 +322,7 @@ def _hops_until_failure(problem, hops, target, feedback, disturbances, on_hop, k
             failure = SimulationFailure(
                 "invalid_touchdown",
                 "touchdown",
-                t0,
+                0.0,  # at the hop's start
                 exc.reason,
                 np.concatenate((touchdown.theta, touchdown.dtheta)),
                 state_labels(touchdown_layout(len(touchdown.theta))),
