@@ -12,6 +12,7 @@ import json
 import resource
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -507,3 +508,60 @@ def test_noise_errors_name_the_real_option(tmp_path, capsys):
     assert main(["hop", "--noise", "0", "5", "--out", str(tmp_path / "o")]) == 2
     line = one_error_line(capsys, "--noise")
     assert "--noise-theta" not in line and "RAD_S" in line
+
+
+# ------------------------------------------------ 12: a damaged result folder for `report`
+@pytest.fixture(scope="module")
+def hop_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run") / "hop"
+    assert main(["hop", "--no-solve", "--hops", "2", "--no-figures", "--out", str(out)]) == 0
+    assert main(["hop", "--hops", "1", "--no-figures", "--out", str(out.with_name("gait"))]) == 0
+    return out
+
+
+def _all_strings(path: Path) -> None:
+    data = json.loads(path.read_text())
+    path.write_text(json.dumps({k: "x" for k in data}))
+
+
+def _theta_text(path: Path) -> None:
+    data = json.loads(path.read_text())
+    data["touchdown_state"]["theta_rad"] = "abc"
+    data["floquet_multipliers"] = 5
+    path.write_text(json.dumps(data))
+
+
+@pytest.mark.parametrize(
+    ("run", "file", "damage"),
+    [
+        ("hop", "summary.json", "[1, 2]"),
+        ("hop", "summary.json", "garbage{"),
+        ("hop", "summary.json", '{"a": ' + "9" * 5000 + "}"),
+        ("hop", "summary.json", _all_strings),
+        ("hop", "trajectory.csv", "a,b\n1,2\n"),
+        ("hop", "config.toml", "[["),
+        ("gait", "gait.json", '["a"]'),
+        ("gait", "gait.json", _all_strings),
+        ("gait", "gait.json", _theta_text),
+    ],
+)
+def test_report_of_a_damaged_folder_names_the_file(hop_run, tmp_path, capsys, run, file, damage):
+    import shutil
+
+    folder = tmp_path / run
+    shutil.copytree(hop_run.with_name(run), folder)
+    if callable(damage):
+        damage(folder / file)
+    else:
+        (folder / file).write_text(damage)
+    before = (folder / "report.html").read_bytes() if (folder / "report.html").exists() else None
+    assert main(["report", str(folder)]) == 2
+    line = one_error_line(capsys, "DIR")
+    assert str(folder / file) in line and ("damaged" in line or "not readable" in line), line
+    after = (folder / "report.html").read_bytes() if (folder / "report.html").exists() else None
+    assert after == before  # nothing rewritten
+
+
+def test_report_of_an_intact_folder_still_works(hop_run, capsys):
+    assert main(["report", str(hop_run.with_name("gait"))]) == 0
+    assert "report.html" in capsys.readouterr().out

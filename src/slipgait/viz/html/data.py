@@ -77,12 +77,19 @@ def read_table(path: Path) -> dict[str, np.ndarray]:
 
 
 def _read_json(path: Path):
+    """The JSON object of ``path`` (every JSON file slipgait writes is one), None if absent;
+    ConfigError ``DIR`` naming the file when it is not readable or not an object."""
     if not path.exists():
         return None
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except RecursionError:
+        raise _fail(path, "damaged: nests objects or arrays too deeply") from None
+    except (OSError, UnicodeDecodeError, ValueError) as exc:  # JSONDecodeError, 5000 digits
         raise _fail(path, f"not readable JSON ({exc})") from None
+    if not isinstance(data, dict):
+        raise _fail(path, f"damaged: expected a JSON object, got {type(data).__name__}")
+    return data
 
 
 def _maybe_table(path: Path) -> dict[str, np.ndarray] | None:
@@ -135,7 +142,10 @@ def read_run(run_dir: str | Path, chain: PlanarChain | None = None) -> RunData:
     path = Path(run_dir)
     if not path.is_dir():
         raise ConfigError("DIR", f"{path} is not a directory")
-    marker = _read_json(path / MARKER_NAME) if (path / MARKER_NAME).exists() else None
+    try:  # the marker only names the command: a damaged one names none
+        marker = _read_json(path / MARKER_NAME) if (path / MARKER_NAME).exists() else None
+    except ConfigError:
+        marker = None
     command = marker.get("command") if isinstance(marker, dict) else None
     summary = _read_json(path / "summary.json")
     trajectory = _maybe_table(path / "trajectory.csv")
