@@ -565,3 +565,44 @@ def test_report_of_a_damaged_folder_names_the_file(hop_run, tmp_path, capsys, ru
 def test_report_of_an_intact_folder_still_works(hop_run, capsys):
     assert main(["report", str(hop_run.with_name("gait"))]) == 0
     assert "report.html" in capsys.readouterr().out
+
+
+# ------------------------------------------ 11, 13, 14: the audit of every command's options
+@pytest.mark.parametrize(
+    ("argv", "field"),
+    [
+        (["hop", "--hop-height", "1e300"], "--hop-height"),
+        (["hop", "--speed", "1e300"], "--speed"),
+        (["hop", "--push", "99999999999999999999999:0.1,0"], "--push"),
+        (["hop", "--hops", "3", "--ground-step", "3:0.01"], "--ground-step"),
+        (["gait", "library", "--hop-height", "-1"], "--hop-height"),
+        (["gait", "library", "--clearance", "-1"], "--clearance"),
+        (["gait", "library", "--step", "1e-300"], "--step"),
+        (["gait", "library", "--from", "1e308", "--to", "1e308"], "--from"),
+        (["compare", "--speeds", ",".join(f"{0.01 * i:.2f}" for i in range(1, 200))], "--speeds"),
+    ],
+)
+def test_audited_options_are_bounded_and_named(tmp_path, capsys, no_work, argv, field):
+    assert main(argv + ["--out", str(tmp_path / "o")]) == 2
+    line = one_error_line(capsys, field)
+    assert len(line) < 300  # no 300-digit count in it
+
+
+@pytest.mark.parametrize(
+    ("extra", "field"),
+    [
+        (["--seed", "-1"], "--seed"),
+        (["--terrain", "steps", "--seed", "-1"], "--seed"),
+        (["--speed", "1e300"], "--speed"),
+        (["--speed", "nan"], "--speed"),
+        (["--control-rate", "1e-300"], "--control-rate"),
+        (["--friction", "-1"], "--friction"),
+        (["--controller", "feed-forward", "--friction", "nan"], "--friction"),
+        (["--controller", "feed-forward", "--timestep", "2e-4"], "--timestep"),
+    ],
+)
+def test_validate_options_before_any_work(tmp_path, capsys, no_work, extra, field):
+    _mujoco()
+    argv = ["validate", "--engine", "mujoco", *extra, "--out", str(tmp_path / "o")]
+    assert main(argv) == 2
+    one_error_line(capsys, field)

@@ -99,6 +99,18 @@ def _optional_positive(value) -> str | None:
     return None if value > 0 else f"must be positive, got {value!r}"
 
 
+MAX_HOP_HEIGHT = 1.0
+"""m: the largest CoM rise a gait can be asked for (the paper's robot stands 0.4 m tall and
+rises a few centimetres; beyond a metre no solve can succeed, and each is a minute's work)."""
+
+
+def _optional_hop_height(value) -> str | None:
+    reason = _optional_positive(value)
+    if reason is None and value is not None and value > MAX_HOP_HEIGHT:
+        return f"must lie within (0, {MAX_HOP_HEIGHT:g}] m, got {value!r}"
+    return reason
+
+
 def _optional_speed(value) -> str | None:
     if value is None:
         return None
@@ -130,9 +142,9 @@ class GaitRequest:
     hop_height: float | None = option(
         None,
         unit="m",
-        doc="rise of the CoM in flight above its takeoff height; unset: free",
+        doc="rise of the CoM in flight above its takeoff height (at most 1 m); unset: free",
         kind=object,
-        check=_optional_positive,
+        check=_optional_hop_height,
     )
     criterion: str = option(
         "peak-torque",

@@ -79,6 +79,21 @@ def check_workers(args) -> None:
             raise ConfigError("--tls-ca-file", "TLS files are for a --scheduler connection")
 
 
+def with_options(obj, options: dict):
+    """``dataclasses.replace(obj, **options)`` for values given on the command line: a
+    ConfigError names the option (``--hop-height``), not the configuration key it sets
+    (``gait.hop_height``)."""
+    from dataclasses import replace
+
+    try:
+        return replace(obj, **options)
+    except ConfigError as exc:
+        key = exc.field.rsplit(".", 1)[-1]
+        if key in options:
+            raise ConfigError("--" + key.replace("_", "-"), exc.reason) from None
+        raise
+
+
 MAX_SEED = 2**63 - 1
 """The largest ``--seed`` (numpy's generators take any integer >= 0; a seed is stored in
 summary.json, where a 64-bit integer is what every reader keeps exactly)."""

@@ -33,7 +33,10 @@ from slipgait.cli.common import add_config_options, check_count
 from slipgait.errors import ConfigError
 from slipgait.io.config import load_config
 
-__all__ = ["register", "run", "parse_speeds", "MAX_SPEED"]
+__all__ = ["register", "run", "parse_speeds", "MAX_SPEED", "MAX_SPEEDS"]
+
+MAX_SPEEDS = 100
+"""Most speeds of one ``compare --speeds`` (each a gait solve and a Kajita design, seconds)."""
 
 MAX_SPEED = 10.0
 """m/s, the largest speed a gait can be requested at (``GaitRequest.speed``)."""
@@ -124,6 +127,8 @@ def parse_speeds(text: str, option: str = "--speeds") -> list[float]:
         out.append(v)
     if len(set(out)) != len(out):
         raise ConfigError(option, f"repeated speed in {text!r}")
+    if len(out) > MAX_SPEEDS:  # each speed is a gait solve and a pattern design
+        raise ConfigError(option, f"{len(out)} speeds: at most {MAX_SPEEDS}")
     return out
 
 

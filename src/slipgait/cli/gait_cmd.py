@@ -6,7 +6,13 @@ import argparse
 import math
 from pathlib import Path
 
-from slipgait.cli.common import add_config_options, check_count, check_finite, check_workers
+from slipgait.cli.common import (
+    add_config_options,
+    check_count,
+    check_finite,
+    check_workers,
+    with_options,
+)
 from slipgait.errors import ConfigError
 from slipgait.io.config import load_config
 
@@ -160,15 +166,13 @@ def run_sweep_cmd(args: argparse.Namespace) -> int:
 
 def request_from(config, args):
     """The configuration's GaitRequest with the command line's overrides."""
-    from dataclasses import replace
-
     req = config.request
     over = {}
     for key in ("hop_height", "criterion", "clearance"):
         v = getattr(args, key, None)
         if v is not None:
             over[key] = v
-    return replace(req, **over) if over else req
+    return with_options(req, over) if over else req
 
 
 def run_library_cmd(args: argparse.Namespace) -> int:

@@ -13,6 +13,7 @@ from slipgait.cli.common import (
     add_config_options,
     check_count,
     check_finite,
+    with_options,
 )
 from slipgait.errors import ConfigError
 from slipgait.io.config import load_config
@@ -149,7 +150,7 @@ def run(args: argparse.Namespace) -> int:
     if over:
         if args.gait or args.no_solve:
             raise ConfigError("--speed", "solves for a gait: drop --gait / --no-solve")
-        config = replace(config, request=replace(config.request, **over))
+        config = replace(config, request=with_options(config.request, over))
     from slipgait.jobs.hop import parse_schedule
     from slipgait.simulation.hop import Disturbances
 
@@ -163,6 +164,13 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("--speed-schedule", "sets the speeds: drop --speed / --gait")
     if args.ramp_rate is not None and not schedule:
         raise ConfigError("--ramp-rate", "ramps a --speed-schedule: give one or drop it")
+    total = sum(n for _, n in schedule) if schedule else (args.hops or config.gait.hops)
+    for option, events in (("--push", disturbances.pushes), ("--ground-step", disturbances.steps)):
+        late = [k for k in events if k >= total]
+        if late:  # it would never happen: the run ends first
+            raise ConfigError(
+                option, f"hop {min(late)} is beyond the run's {total} hops (0..{total - 1})"
+            )
     summary = run_hop_job(
         config,
         Path(args.out),

@@ -9,7 +9,7 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from slipgait.cli.common import RAMP_RATE_DEFAULT, add_config_options, check_count
+from slipgait.cli.common import RAMP_RATE_DEFAULT, add_config_options, check_count, check_seed
 from slipgait.errors import ConfigError
 from slipgait.io.config import load_config
 
@@ -220,6 +220,14 @@ def _pair(text: str, field: str) -> tuple[float, float]:
     return a, b
 
 
+def _with_friction(contact, friction: float):
+    """The contact with ``--friction`` (its error names the option, not contact.friction)."""
+    try:
+        return replace(contact, friction=friction)
+    except ConfigError as exc:
+        raise ConfigError("--friction", exc.reason) from None
+
+
 def _given(args, names) -> list[str]:
     return [n for n in names if getattr(args, n) is not None]
 
@@ -234,7 +242,7 @@ def _feed_forward_settings(args):
             over[key] = getattr(args, key)
     contact = DEFAULT_CONTACT if args.contact in (None, "stiff") else CONTACT_PRESETS[args.contact]
     if args.friction is not None:
-        contact = replace(contact, friction=args.friction)
+        contact = _with_friction(contact, args.friction)
     over["contact"] = contact
     try:
         return ReplaySettings(**over)
@@ -255,7 +263,7 @@ def closed_loop_settings(args):
     name = args.contact or "default"
     contact = CONTACT_PRESETS[name]
     if args.friction is not None:
-        contact = replace(contact, friction=args.friction)
+        contact = _with_friction(contact, args.friction)
     over = {"contact": contact, "contact_name": name, "seed": args.seed}
     if args.timestep is not None:
         over["timestep"] = args.timestep
@@ -325,6 +333,9 @@ def run(args: argparse.Namespace) -> int:
 
     load_mujoco()  # a missing engine is bad input (exit 2), before any work
     check_count(args.hops, "--hops", 1, 1000)
+    check_seed(args.seed)  # of the terrain and the sensor noise, drawn after the gait solve
+    if args.speed is not None and not (math.isfinite(args.speed) and abs(args.speed) <= 10.0):
+        raise ConfigError("--speed", f"must lie within [-10, 10] m/s, got {args.speed}")
     if args.controller == "feed-forward":
         bad = _given(args, _CLOSED_LOOP_ONLY)
         if args.no_stabilizer or args.terrain != "flat":

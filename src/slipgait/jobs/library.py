@@ -22,6 +22,10 @@ from slipgait.io.tables import ResumableTable
 __all__ = ["library_speeds", "default_seed", "run_library_job", "library_summary"]
 
 
+MAX_LIBRARY_SPEED = 10.0
+"""m/s: the range of a gait's requested speed (GaitRequest.speed)."""
+
+
 def library_speeds(start: float, stop: float, step: float) -> tuple[float, ...]:
     """Speeds from ``start`` to ``stop`` (both included) every ``step`` (m/s)."""
     for name, v in (("--from", start), ("--to", stop), ("--step", step)):
@@ -31,9 +35,16 @@ def library_speeds(start: float, stop: float, step: float) -> tuple[float, ...]:
         raise ConfigError("--step", f"must be positive, got {step}")
     if stop < start:
         raise ConfigError("--to", f"must be at least --from ({start}), got {stop}")
-    n = int(np.floor((stop - start) / step + 1e-9)) + 1
-    if n > 2000:
-        raise ConfigError("--step", f"{n} speeds: at most 2000 per library")
+    for name, v in (("--from", start), ("--to", stop)):  # GaitRequest.speed's range
+        if abs(v) > MAX_LIBRARY_SPEED:
+            raise ConfigError(
+                name,
+                f"must lie within [-{MAX_LIBRARY_SPEED:g}, {MAX_LIBRARY_SPEED:g}] m/s, got {v}",
+            )
+    count = (stop - start) / step + 1e-9  # a float: 1e300 speeds is no integer to print
+    if count + 1 > 2000:
+        raise ConfigError("--step", f"{count + 1:.3g} speeds: at most 2000 per library")
+    n = int(np.floor(count)) + 1
     return tuple(round(start + k * step, 12) for k in range(n))
 
 

@@ -160,8 +160,9 @@ class ClosedLoopSettings:
             )
         if self.control_rate is not None:
             r = self.control_rate
-            if not (isinstance(r, (int, float)) and math.isfinite(r) and r > 0):
-                raise ConfigError("--control-rate", f"must be a positive rate in Hz, got {r!r}")
+            # below 10 Hz a 0.2 s hop sees two commands: no controller (and 1e-300 Hz, none)
+            if not (isinstance(r, (int, float)) and math.isfinite(r) and r >= 10.0):
+                raise ConfigError("--control-rate", f"must be a rate of at least 10 Hz, got {r!r}")
             m = 1.0 / (r * dt)
             if m < 1 - 1e-9 or abs(m - round(m)) > 1e-6:
                 raise ConfigError(
