@@ -257,7 +257,8 @@ def test_bad_input_is_a_config_error(default_run, hop_dir, tmp_path):
         (lambda: slipgait.simulate(gait, hops=0), "hops"),
         (lambda: slipgait.simulate(gait, hops=2.5), "hops"),
         (lambda: slipgait.simulate(gait, noise=1e-3), "noise"),
-        (lambda: slipgait.simulate(gait, noise=(1e-3, 2.0)), "--noise-dtheta"),
+        (lambda: slipgait.simulate(gait, noise=(1e-3, 2.0)), "noise"),  # the argument's name
+        (lambda: slipgait.simulate(gait, noise=(1e-3, 0.0), seed=-1), "seed"),
         (lambda: slipgait.simulate(gait, perturb={"theta9": 0.1}), "perturb"),
         (lambda: slipgait.simulate(gait, perturb={"theta1": "a"}), "perturb"),
         (lambda: slipgait.simulate(gait, perturb={"theta1": math.nan}), "perturb"),

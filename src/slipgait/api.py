@@ -173,7 +173,10 @@ def _noise(noise, seed: int, disturbances: Disturbances | None) -> Disturbances 
         raise ConfigError(
             "noise", f"expected (sd_theta rad, sd_dtheta rad/s), got {noise!r}"
         ) from None
-    return Disturbances(noise_theta=sd_theta, noise_dtheta=sd_dtheta, seed=seed)
+    try:
+        return Disturbances(noise_theta=sd_theta, noise_dtheta=sd_dtheta, seed=seed)
+    except ConfigError as exc:  # the command line's names (--noise, --seed): the arguments'
+        raise ConfigError(exc.field.removeprefix("--"), exc.reason) from None
 
 
 def _columns(records: list[dict]) -> dict[str, np.ndarray] | None:
