@@ -606,3 +606,10 @@ def test_validate_options_before_any_work(tmp_path, capsys, no_work, extra, fiel
     argv = ["validate", "--engine", "mujoco", *extra, "--out", str(tmp_path / "o")]
     assert main(argv) == 2
     one_error_line(capsys, field)
+
+
+def test_the_reference_slip_engine_refuses_a_step_that_never_ends(capsys):
+    argv = ["slip", "fixed-point", "--engine", "reference", "--set", "slip_toolkit.h_max=1e-9"]
+    assert main(argv) == 2
+    line = one_error_line(capsys, "slip_toolkit.h_max")
+    assert "steps per stance" in line

@@ -78,7 +78,9 @@ class SlipToolkitOptions:
         stepped over).  None: pi sqrt(m/k) / 16.
     max_steps : int
         Step budget of one stance of the fast engine (``integration_failed`` beyond it; also
-        the number of rows a recorded stance can hold); the reference engine has none.
+        the number of rows a recorded stance can hold), at most :data:`MAX_STEPS`; the
+        reference engine (scipy, no budget) refuses an ``h_max`` that allows more steps than
+        this in ``max_stance_time``.
     """
 
     engine: str | None = field(

@@ -111,6 +111,16 @@ class ReferenceEngine:
         self.t_max = (
             float(options.max_stance_time) if options.max_stance_time is not None else 10.0 * scale
         )
+        # scipy has no step budget: a stance may take max_stance_time / h_max steps (h_max
+        # 1e-9 s: 1e9 steps, days); that many beyond max_steps is refused before any stance
+        if self.t_max / self.h_max > options.max_steps:
+            raise ConfigError(
+                "slip_toolkit.h_max",
+                f"{self.h_max:g} s allows up to {self.t_max / self.h_max:.3g} steps per stance "
+                f"(max_stance_time {self.t_max:g} s), above slip_toolkit.max_steps = "
+                f"{options.max_steps}: a larger h_max, a shorter max_stance_time or more "
+                "max_steps",
+            )
         self._events = tuple(_terminal_event(g, slip.rest_length) for g in STANCE_GUARDS)
 
     def stance(self, s0: np.ndarray) -> tuple[int, float, np.ndarray, StanceRecord]:
