@@ -575,6 +575,7 @@ def test_report_of_an_intact_folder_still_works(hop_run, capsys):
         (["hop", "--speed", "1e300"], "--speed"),
         (["hop", "--push", "99999999999999999999999:0.1,0"], "--push"),
         (["hop", "--hops", "3", "--ground-step", "3:0.01"], "--ground-step"),
+        (["hop", "--stabilize", "--known-steps"], "--known-steps"),  # silently nothing
         (["gait", "library", "--hop-height", "-1"], "--hop-height"),
         (["gait", "library", "--clearance", "-1"], "--clearance"),
         (["gait", "library", "--step", "1e-300"], "--step"),

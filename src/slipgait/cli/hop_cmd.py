@@ -164,6 +164,8 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("--speed-schedule", "sets the speeds: drop --speed / --gait")
     if args.ramp_rate is not None and not schedule:
         raise ConfigError("--ramp-rate", "ramps a --speed-schedule: give one or drop it")
+    if args.known_steps and not args.ground_step:  # it would change nothing, silently
+        raise ConfigError("--known-steps", "aims the landing at --ground-step: give one or drop it")
     total = sum(n for _, n in schedule) if schedule else (args.hops or config.gait.hops)
     for option, events in (("--push", disturbances.pushes), ("--ground-step", disturbances.steps)):
         late = [k for k in events if k >= total]
