@@ -74,15 +74,19 @@ def build_parser():
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``slipgait`` console script; returns the exit status."""
-    from slipgait.runtime import install_interrupt_handler, interrupted
+    from slipgait.runtime import install_interrupt_handler, interrupted, note_interrupt
 
     install_interrupt_handler()
+    note_interrupt(None)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # module docstring
         return _main(argv, interrupted)
 
 
 def _main(argv, interrupted) -> int:
+    from slipgait.io.output import claimed_directories
+
+    held = set(claimed_directories())  # a caller's own claims (main() called from Python) stay
     try:
         from slipgait.errors import ConfigError, SimulationFailure
 
@@ -108,11 +112,26 @@ def _main(argv, interrupted) -> int:
             status = EXIT_INTERRUPTED  # compiled code turned the interrupt into another error
     except KeyboardInterrupt:
         status = EXIT_INTERRUPTED
+    finally:
+        _release_outputs(held)
     if interrupted():
         status = EXIT_INTERRUPTED
     if status == EXIT_INTERRUPTED:
-        print("slipgait: interrupted", file=sys.stderr)
+        from slipgait.runtime import interrupt_note
+
+        note = interrupt_note()
+        print("slipgait: interrupted" + (f" ({note})" if note else ""), file=sys.stderr)
     return status
+
+
+def _release_outputs(held: set) -> None:
+    """End the claims this command took on its output directories (their locks; a reserved
+    directory that nothing was written into is removed): ``slipgait.io.output``."""
+    from slipgait.io.output import claimed_directories, release_output_directories
+
+    taken = [p for p in claimed_directories() if p not in held]
+    if taken:
+        release_output_directories(*taken)
 
 
 def _interrupted_early(signum, frame) -> None:

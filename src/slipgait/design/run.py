@@ -16,10 +16,12 @@ Faults
 * A worker that dies: dask's scheduler gives its tasks to another worker (up to
   ``distributed.scheduler.allowed-failures`` deaths per task); a task that still fails
   (``KilledWorker``, a lost connection) is submitted again here, up to ``resubmissions`` times,
-  before the run stops (exit 3, the finished chunks kept).
+  before the run stops (exit 3, the finished chunks kept).  A local process pool that loses a
+  worker is broken as a whole (``BrokenExecutor``): the run stops at once (exit 3, the
+  finished chunks kept; rerun to resume).
 * A point that cannot be solved is a row with ``status = failed`` and its ``reason``
   (:func:`slipgait.design.solve.solve_chunk` returns one row per point, always).
-* One run at a time per directory (an exclusive lock on ``DIR/.lock``).
+* One run at a time per directory (the flock of its claim: slipgait.io.output).
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ import sys
 import time
 from collections import Counter
 from collections.abc import Callable, Iterator
-from concurrent.futures import FIRST_COMPLETED, CancelledError, Executor, wait
+from concurrent.futures import FIRST_COMPLETED, BrokenExecutor, CancelledError, Executor, wait
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from pathlib import Path
@@ -58,7 +60,12 @@ from slipgait.design.solve import (
 )
 from slipgait.design.study import Study, fingerprint, partition, point_id
 from slipgait.errors import ConfigError, SimulationFailure
-from slipgait.io.output import atomic_file, ensure_output_directory, write_json
+from slipgait.io.output import (
+    atomic_file,
+    ensure_output_directory,
+    release_output_directories,
+    write_json,
+)
 from slipgait.io.tables import read_meta
 from slipgait.runtime import raise_if_interrupted
 
@@ -188,24 +195,13 @@ class StudyState:
 
 # ----------------------------------------------------------------------------------- open
 @contextlib.contextmanager
-def _lock(out: Path) -> Iterator[None]:
-    """Exclusive lock on DIR/.lock for the duration of a run (POSIX; elsewhere none)."""
+def _held(out: Path) -> Iterator[None]:
+    """The study directory claimed for the block (its flock: a second run of any slipgait
+    command into it is refused, exit 2; slipgait.io.output.claim_output_directory)."""
     try:
-        import fcntl
-    except ImportError:  # pragma: no cover - not POSIX
-        yield
-        return
-    fh = open(out / ".lock", "a+")  # noqa: SIM115 - held for the whole block
-    try:
-        try:
-            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise ConfigError(
-                "--out", f"{out} is in use by another running design sweep; wait for it"
-            ) from None
         yield
     finally:
-        fh.close()
+        release_output_directories(out)
 
 
 def reference_gait(study: Study) -> dict:
@@ -374,7 +370,7 @@ def open_study(study: Study, out_dir: str | Path, solver_id: str = SOLVER_ID):
     parameters, configuration or solver), damaged files, or is in use by another run.
     """
     out = ensure_output_directory(out_dir, {"command": "design sweep"})
-    with _lock(out):
+    with _held(out):
         fp = fingerprint(study, solver_id)
         meta = read_meta(out / "study.json", required="fingerprint")
         created = meta is None
@@ -476,6 +472,15 @@ def run_chunks(
                         rows, seconds = fut.result()
                     except (Exception, CancelledError) as exc:  # a lost worker, a lost link
                         attempts[chunk] = attempts.get(chunk, 0) + 1
+                        if isinstance(exc, BrokenExecutor):  # a process pool that lost one
+                            raise SimulationFailure(
+                                "task_lost",
+                                "study",
+                                0.0,
+                                f"chunk {chunk} lost: a local worker process died "
+                                f"({type(exc).__name__}); the finished chunks are kept, rerun "
+                                "to resume",
+                            ) from None
                         if attempts[chunk] > resubmissions:
                             raise SimulationFailure(
                                 "task_lost",
