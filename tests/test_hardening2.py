@@ -144,6 +144,7 @@ def test_workers_are_bounded_before_any_work(tmp_path, capsys, no_work):
         ["gait", "sweep", "--parameter", "hop-height", "--from", "0.01", "--to", "0.02"],
         ["gait", "optimize", "--objective", "work"],
         ["design", "sweep", "--study", str(study)],
+        ["slip", "map", "--grid", "5"],
     ]
     for command in commands:
         for bad in ("1000000", str(top + 1), "0", "-3"):

@@ -271,6 +271,9 @@ def _axis(name: str, spec, *, positive: bool) -> list[float]:
 
 
 def run_map(args: argparse.Namespace) -> int:
+    from slipgait.cli.common import check_workers
+
+    check_workers(args)  # --workers 1000000: before the maps start
     _common(args)
     angles = _axis("--attack-angles-deg", args.attack_angles_deg, positive=True)
     if angles[-1] >= 180:
