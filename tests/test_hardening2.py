@@ -615,3 +615,37 @@ def test_the_reference_slip_engine_refuses_a_step_that_never_ends(capsys):
     assert main(argv) == 2
     line = one_error_line(capsys, "slip_toolkit.h_max")
     assert "steps per stance" in line
+
+
+def test_validate_reads_the_whole_gait_json_before_its_progress_bar(tmp_path, capsys, no_work):
+    _mujoco()
+    gait = tmp_path / "gait.json"
+    gait.write_text(
+        json.dumps(
+            {
+                "touchdown_state": GOOD_TD,
+                "flight_time_s": 0.1,
+                "flight_profile": {"kind": "cubic", "early_offset_rad": 1.0},
+            }
+        )
+    )
+    argv = ["validate", "--engine", "mujoco", "--gait", str(gait), "--out", str(tmp_path / "o")]
+    assert main(argv) == 2
+    one_error_line(capsys, "--gait")  # the only line: no progress bar before it
+
+
+def test_sizes_of_a_study_and_a_gait_json(tmp_path, capsys, no_work):
+    from slipgait.design.study import MAX_POINTS
+
+    study = tmp_path / "s.toml"
+    study.write_text(
+        "[parameters]\n'torso.mass' = {from = 0.4, to = 0.6, steps = 1000}\n"
+        "'thigh.mass' = {from = 0.1, to = 0.3, steps = 1000}\n"
+    )
+    argv = ["design", "sweep", "--study", str(study), "--out", str(tmp_path / "d")]
+    assert main(argv + ["--workers", "1"]) == 2  # 1e6 points: minutes of planning
+    assert f"at most {MAX_POINTS}" in one_error_line(capsys, "parameters")
+    gait = tmp_path / "gait.json"
+    gait.write_text(json.dumps({"touchdown_state": GOOD_TD, "pad": "x" * 1_100_000}))
+    assert main(["hop", "--gait", str(gait), "--out", str(tmp_path / "o")]) == 2
+    one_error_line(capsys, "--gait")

@@ -405,11 +405,11 @@ def _run_closed_loop(args) -> int:
     config = load_config(args.config, args.set)
     # the input files and the output path before the progress bar: a bad one is one line
     from slipgait.io.output import claim_output_directory
-    from slipgait.io.results import load_gait
+    from slipgait.io.results import load_gait_problem
 
     claim_output_directory(args.out)
-    if args.gait is not None:
-        load_gait(args.gait, config.problem.chain.n)
+    if args.gait is not None:  # every field, the flight profile's too, as the job reads it
+        load_gait_problem(args.gait, config.problem)
     total = sum(k for _, k in schedule) if schedule else (args.hops or 10)
     from slipgait.jobs.validate import check_mujoco_work
 

@@ -116,8 +116,10 @@ DEFAULT_CHUNK_SIZE = 8
 client's write of its Parquet file 2.3-3.0 ms (``benchmarks/bench_design.py``), so a chunk of 8
 keeps both well under 1 % of the task while a study of a few hundred points still makes enough
 tasks for a few dozen workers."""
-MAX_POINTS = 10_000_000
-"""Largest study accepted (the plan of points is held in memory)."""
+MAX_POINTS = 100_000
+"""Largest study accepted: at 0.1-0.3 s a point, 100,000 points are 3-8 hours on 100 workers;
+the plan (every point, its chunk, in memory) takes 2 s to partition here, and a million-point
+study spent more than a minute planning before its first point (benchmarks/adversarial.py)."""
 
 LINK_FIELDS = {"mass": "kg", "length": "m", "com_distance": "m", "inertia": "kg m^2"}
 GAIT_PARAMETERS = {

@@ -279,8 +279,8 @@ def _vector(data: dict, key: str, n: int, path: str) -> tuple[float, ...]:
     return _numbers(data.get(key), n, f"touchdown_state.{key}", path)
 
 
-MAX_GAIT_BYTES = 16 << 20
-"""A gait.json larger than 16 MiB is refused (it is a few kB)."""
+MAX_GAIT_BYTES = 1 << 20
+"""A gait.json larger than 1 MiB is refused (it is a few kB), as a configuration is."""
 
 
 def _read_gait_json(path) -> object:
