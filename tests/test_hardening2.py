@@ -577,6 +577,12 @@ def test_report_of_an_intact_folder_still_works(hop_run, capsys):
         (["hop", "--push", "99999999999999999999999:0.1,0"], "--push"),
         (["hop", "--hops", "3", "--ground-step", "3:0.01"], "--ground-step"),
         (["hop", "--stabilize", "--known-steps"], "--known-steps"),  # silently nothing
+        (["hop", "--speed-schedule", ",".join(["0.2:1"] * 10_000)], "--speed-schedule"),
+        (
+            ["gait", "sweep", "--parameter", "hop-height", "--from", "0.01", "--to", "0.02"]
+            + ["--free", "theta3,theta3"],
+            "--free",
+        ),
         (["gait", "library", "--hop-height", "-1"], "--hop-height"),
         (["gait", "library", "--clearance", "-1"], "--clearance"),
         (["gait", "library", "--step", "1e-300"], "--step"),

@@ -135,6 +135,9 @@ def run_sweep_cmd(args: argparse.Namespace) -> int:
     check_finite(args.start, "--from")
     check_finite(args.stop, "--to")
     config = load_config(args.config, args.set)
+    free = args.free.split(",") if args.free else None
+    if free is not None and len(set(free)) != len(free):
+        raise ConfigError("--free", f"names a gait variable twice: {args.free!r}")
     spec = SweepSpec(
         args.parameter,
         tuple(sweep_values(args.start, args.stop, args.steps)),

@@ -123,6 +123,8 @@ SCHEDULE_STEP = 0.05
 
 MAX_SCHEDULE_HOPS = 10_000
 """Most hops of a speed schedule, in all: ``--hops``'s (and gait.hops') bound."""
+MAX_SCHEDULE_SEGMENTS = 100
+"""Most SPEED:HOPS items of a speed schedule (each speed's gaits are designed)."""
 
 
 def parse_schedule(text: str, max_hops: int = MAX_SCHEDULE_HOPS) -> list[tuple[float, int]]:
@@ -130,8 +132,13 @@ def parse_schedule(text: str, max_hops: int = MAX_SCHEDULE_HOPS) -> list[tuple[f
     ``max_hops`` hops in all."""
     if not text.strip():
         raise ConfigError("--speed-schedule", "empty: expected SPEED:HOPS items")
+    items = text.split(",")
+    if len(items) > MAX_SCHEDULE_SEGMENTS:
+        raise ConfigError(
+            "--speed-schedule", f"{len(items)} segments: at most {MAX_SCHEDULE_SEGMENTS}"
+        )
     out = []
-    for item in text.split(","):
+    for item in items:
         speed, sep, count = item.partition(":")
         try:
             v, n = float(speed), int(count)
