@@ -3,9 +3,17 @@
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
-from slipgait.cli.common import add_config_options, check_count, check_finite
+from slipgait.cli.common import (
+    add_config_options,
+    check_count,
+    check_finite,
+    check_workers,
+    with_options,
+)
+from slipgait.errors import ConfigError
 from slipgait.io.config import load_config
 
 
@@ -122,10 +130,14 @@ def run_sweep_cmd(args: argparse.Namespace) -> int:
     from slipgait.analysis.families import SweepSpec, sweep_values
     from slipgait.jobs.gait import run_sweep_job
 
+    check_workers(args)
     check_count(args.steps, "--steps", 1, 10_000)
     check_finite(args.start, "--from")
     check_finite(args.stop, "--to")
     config = load_config(args.config, args.set)
+    free = args.free.split(",") if args.free else None
+    if free is not None and len(set(free)) != len(free):
+        raise ConfigError("--free", f"names a gait variable twice: {args.free!r}")
     spec = SweepSpec(
         args.parameter,
         tuple(sweep_values(args.start, args.stop, args.steps)),
@@ -157,26 +169,24 @@ def run_sweep_cmd(args: argparse.Namespace) -> int:
 
 def request_from(config, args):
     """The configuration's GaitRequest with the command line's overrides."""
-    from dataclasses import replace
-
     req = config.request
     over = {}
     for key in ("hop_height", "criterion", "clearance"):
         v = getattr(args, key, None)
         if v is not None:
             over[key] = v
-    return replace(req, **over) if over else req
+    return with_options(req, over) if over else req
 
 
 def run_library_cmd(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.progress import Progress
 
-    from slipgait.errors import ConfigError
     from slipgait.jobs.library import library_speeds, run_library_job
 
-    if args.workers is not None and args.workers < 1:
-        raise ConfigError("--workers", f"must be at least 1, got {args.workers}")
+    check_workers(args)
+    for option in ("hop_height", "clearance"):
+        check_finite(getattr(args, option), f"--{option.replace('_', '-')}")
     config = load_config(args.config, args.set)
     request = request_from(config, args)
     speeds = library_speeds(args.start, args.stop, args.step)
@@ -245,11 +255,22 @@ def optimize_table(result: dict) -> str:
     return "\n".join(lines)
 
 
+MAX_OPTIMIZE_ITERATIONS = 10_000
+"""Most SLSQP iterations of ``gait optimize`` (each a gait solve's worth of hops; the default
+100 converges)."""
+
+
 def run_optimize_cmd(args: argparse.Namespace) -> int:
     from slipgait.analysis.optimize import InfeasibleOptimum
     from slipgait.cluster import executor_from_args
     from slipgait.jobs.gait import run_optimize_job
 
+    check_workers(args)
+    check_count(args.max_iterations, "--max-iterations", 1, MAX_OPTIMIZE_ITERATIONS)
+    for option in ("friction_limit", "torque_limit"):
+        value = getattr(args, option)
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise ConfigError(f"--{option.replace('_', '-')}", f"must be positive, got {value}")
     config = load_config(args.config, args.set)
     try:
         with executor_from_args(args) as executor:

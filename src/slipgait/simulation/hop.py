@@ -115,10 +115,15 @@ class Disturbances:
     known_steps: bool = False
 
     def __post_init__(self) -> None:
-        for name in ("noise_theta", "noise_dtheta"):
+        # the command line's --noise RAD RAD_S (slipgait hop) gives both
+        for name, what in (("noise_theta", "RAD (angles)"), ("noise_dtheta", "RAD_S (rates)")):
             v = getattr(self, name)
             if not (math.isfinite(v) and 0.0 <= v <= 1.0):
-                raise ConfigError(f"--{name.replace('_', '-')}", f"must lie in [0, 1], got {v}")
+                raise ConfigError("--noise", f"{what}: must lie in [0, 1], got {v}")
+        seed = self.seed
+        integer = isinstance(seed, (int, np.integer)) and not isinstance(seed, bool)
+        if not (integer and 0 <= seed < 2**63):
+            raise ConfigError("--seed", f"must be an integer within [0, 2**63 - 1], got {seed}")
         for k, dv in self.pushes.items():
             if len(dv) != 2 or not all(math.isfinite(c) and abs(c) <= 5.0 for c in dv):
                 raise ConfigError("--push", f"hop {k}: a velocity change (vx, vy) within 5 m/s")
@@ -246,6 +251,21 @@ def simulate_hops_until_failure(
         return _hops_until_failure(problem, hops, target, feedback, disturbances, on_hop, keep)
 
 
+def _since_hop_start(exc: SimulationFailure, t0: float) -> SimulationFailure:
+    """``exc`` with its time counted from the start of its hop (``t0``, s on the run's clock,
+    where the engines count it): the time the error line and summary.json give (README,
+    "Exit 3")."""
+    if t0 == 0.0 or not math.isfinite(exc.time) or type(exc) is not SimulationFailure:
+        return exc
+    rebased = SimulationFailure(
+        exc.kind, exc.phase, exc.time - t0, exc.message, exc.state, exc.labels
+    )
+    for key, value in vars(exc).items():  # what a caller set on it (none in the engines)
+        if key not in vars(rebased):
+            setattr(rebased, key, value)
+    return rebased.with_traceback(exc.__traceback__)
+
+
 def _hops_until_failure(problem, hops, target, feedback, disturbances, on_hop, keep):
     chain = problem.chain
     target = problem.flight_target if target is None else target
@@ -294,6 +314,7 @@ def _hops_until_failure(problem, hops, target, feedback, disturbances, on_hop, k
             )
             hop = get_engine(problem.options.engine).hop(hop_problem, t0, foot_x, ground)
         except SimulationFailure as exc:
+            exc = _since_hop_start(exc, t0)
             exc.hop = k
             exc.args = (f"hop {k}: {exc.args[0]}",)
             return results, exc
@@ -301,7 +322,7 @@ def _hops_until_failure(problem, hops, target, feedback, disturbances, on_hop, k
             failure = SimulationFailure(
                 "invalid_touchdown",
                 "touchdown",
-                t0,
+                0.0,  # at the hop's start
                 exc.reason,
                 np.concatenate((touchdown.theta, touchdown.dtheta)),
                 state_labels(touchdown_layout(len(touchdown.theta))),

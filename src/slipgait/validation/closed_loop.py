@@ -149,8 +149,9 @@ class ClosedLoopSettings:
 
     def __post_init__(self) -> None:
         dt = self.timestep
-        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and 0 < dt <= 1e-3):
-            raise ConfigError("--timestep", f"must lie in (0, 1e-3] s, got {dt!r}")
+        # 1e-6 s: 500 x finer than the default; a finer step only multiplies the work
+        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and 1e-6 <= dt <= 1e-3):
+            raise ConfigError("--timestep", f"must lie in [1e-06, 0.001] s, got {dt!r}")
         if 2 * dt > self.contact.time_constant:
             raise ConfigError(
                 "--timestep",
@@ -159,8 +160,9 @@ class ClosedLoopSettings:
             )
         if self.control_rate is not None:
             r = self.control_rate
-            if not (isinstance(r, (int, float)) and math.isfinite(r) and r > 0):
-                raise ConfigError("--control-rate", f"must be a positive rate in Hz, got {r!r}")
+            # below 10 Hz a 0.2 s hop sees two commands: no controller (and 1e-300 Hz, none)
+            if not (isinstance(r, (int, float)) and math.isfinite(r) and r >= 10.0):
+                raise ConfigError("--control-rate", f"must be a rate of at least 10 Hz, got {r!r}")
             m = 1.0 / (r * dt)
             if m < 1 - 1e-9 or abs(m - round(m)) > 1e-6:
                 raise ConfigError(
