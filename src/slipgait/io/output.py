@@ -44,8 +44,8 @@ place when its block completes:
 * If the block raises, the temporary is removed and ``D`` is untouched; on an interrupt the
   block's ``on_interrupt`` may write a summary of what finished into it, and that partial
   result is kept: in ``D``'s place, or in ``D.partial`` where ``D`` holds a complete earlier
-  output (a run of many hops keeps its finished hops, and never replaces a complete result).  A temporary
-  left by a SIGKILL that holds more than its marker is kept as ``D.partial`` (or
+  output (a run of many hops keeps its finished hops, and never replaces a complete result).
+  A temporary left by a SIGKILL that holds more than its marker is kept as ``D.partial`` (or
   ``D.partial-2``, ...) by the next command for ``D``, which says so in a warning line.
 * A disk that fills up (ENOSPC, EDQUOT) or a read-only file system while the output is built
   is one line (exit 2) saying that ``D`` is as it was (and that what was written is kept in
