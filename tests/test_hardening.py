@@ -216,6 +216,20 @@ def _sweep_fixture(tmp_path):
     return base, spec, out, text
 
 
+def test_a_resumed_sweep_holds_each_point_once(tmp_path):
+    """Issue 25, item 4: two sweeps that an older slipgait let write one folder at once left
+    every row twice ("14/14 gaits found" for 7 steps); resuming reads each point (its index)
+    once and rewrites the table so (a second writer is now refused: tests/test_outputs.py)."""
+    from slipgait.jobs.gait import run_sweep_job as run_sweep
+
+    base, spec, out, text = _sweep_fixture(tmp_path)
+    header, *rows = text.splitlines(keepends=True)
+    (out / "sweep.csv").write_text(header + "".join(rows * 2))
+    got = run_sweep(base, spec, out, figure=False)
+    assert [r["index"] for r in got] == ["0", "1"]
+    assert (out / "sweep.csv").read_text() == text
+
+
 def test_a_kill_during_the_resume_rewrite_loses_no_row(tmp_path, monkeypatch):
     import csv
 

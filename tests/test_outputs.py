@@ -338,35 +338,6 @@ def test_a_reserved_directory_that_got_nothing_is_removed(tmp_path):
     assert not s.exists()
 
 
-def test_a_resumed_sweep_holds_each_point_once(tmp_path):
-    """Two sweeps that an older slipgait let write one folder at once left every row twice;
-    resuming reads each point (its index) once, and rewrites the table so."""
-    from slipgait.analysis.families import SweepSpec, _columns, _fingerprint
-    from slipgait.io.config import default_config
-    from slipgait.jobs.gait import run_sweep_job as run_sweep
-
-    base = default_config().problem
-    spec = SweepSpec("flight-time", (0.1, 0.11))
-    out = tmp_path / "sweep"
-    output.ensure_output_directory(out, {"command": "gait sweep"})
-    output.release_output_directories(out)
-    columns = _columns(base.chain)
-    sweep_id = _fingerprint(base, spec)[:16]
-    rows = []
-    for k, v in enumerate(spec.values):
-        row = dict.fromkeys(columns, "")
-        row.update(index=str(k), sweep_id=sweep_id, parameter=spec.parameter, value=str(v))
-        row.update(status="failed", reason="test row", stable="")
-        rows.append(row)
-    line = lambda r: ",".join(r[c] for c in columns) + "\n"  # noqa: E731
-    (out / "sweep.csv").write_text(",".join(columns) + "\n" + "".join(map(line, rows * 2)))
-    meta = {"fingerprint": _fingerprint(base, spec), "parameter": spec.parameter}
-    (out / "sweep.json").write_text(json.dumps(meta))
-    got = run_sweep(base, spec, out, figure=False)
-    assert [r["index"] for r in got] == ["0", "1"]
-    assert len((out / "sweep.csv").read_text().splitlines()) == 3
-
-
 # ------------------------------------------------------------ 5: the marker is no guard
 @pytest.mark.parametrize("marker", ["empty-file", "directory", "other-json", "no-manifest"])
 def test_a_lookalike_marker_makes_nothing_disposable(tmp_path, marker):
