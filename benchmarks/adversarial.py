@@ -1037,6 +1037,15 @@ def _prepare(case: Case, work: Path, env: dict, python: str) -> None:
             )  # fmt: skip
 
 
+def _own_rss_mb() -> float:
+    """This process's peak resident size (VmHWM, MB): what a child inherits as ru_maxrss."""
+    try:
+        text = Path("/proc/self/status").read_text()
+        return int(re.search(r"VmHWM:\s+(\d+) kB", text).group(1)) / 1024.0
+    except (OSError, AttributeError):
+        return 0.0
+
+
 def run_case(case: Case, python: str = sys.executable, timeout: float = TIMEOUT_S) -> dict:
     """Run one case (module docstring) and return its record."""
     import subprocess
@@ -1063,6 +1072,7 @@ def run_case(case: Case, python: str = sys.executable, timeout: float = TIMEOUT_
         out_f, err_f = tmp_path / "stdout", tmp_path / "stderr"
         cmd = [python, "-S", "-c", _WRAP, str(ADDRESS_CAP), python, "-m", "slipgait", *case.argv]
         start = time.monotonic()
+        spawn_rss_mb = _own_rss_mb()
         with open(out_f, "wb") as out, open(err_f, "wb") as err:
             proc = subprocess.Popen(
                 cmd, cwd=work, env=env, stdin=subprocess.DEVNULL, stdout=out, stderr=err,
@@ -1097,7 +1107,11 @@ def run_case(case: Case, python: str = sys.executable, timeout: float = TIMEOUT_
         seconds = time.monotonic() - start
         with contextlib.suppress(ProcessLookupError, PermissionError):
             os.killpg(proc.pid, signal.SIGKILL)  # what the case left running (dask workers)
-        peak_mb = max(rusage.ru_maxrss / 1024.0, tree_peak / 2**20)
+        # Linux keeps ru_maxrss across fork and exec: a child of a large process (this harness
+        # inside a pytest of 1 GB) reports at least that process's size, so its own figure
+        # counts only where it exceeds what the harness held when the case started
+        own_mb = rusage.ru_maxrss / 1024.0
+        peak_mb = max(own_mb if own_mb > 1.05 * spawn_rss_mb else 0.0, tree_peak / 2**20)
         stderr = _read_head_tail(err_f)
         stdout_bytes = out_f.stat().st_size
         with contextlib.suppress(OSError):

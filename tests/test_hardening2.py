@@ -9,7 +9,6 @@ the gait solve and the simulation fail the test if they are reached.
 from __future__ import annotations
 
 import json
-import resource
 import subprocess
 import sys
 from pathlib import Path
@@ -65,22 +64,23 @@ DEEP_KEY = "a" + ".a" * 30_000 + " = 1\n"  # 60 kB: 3.5 GB in tomllib before the
 def test_a_deeply_dotted_toml_key_is_refused_before_tomllib_in_little_memory(tmp_path):
     cfg = tmp_path / "deep.toml"
     cfg.write_text(DEEP_KEY)
+    # the child's own peak: VmHWM (it starts anew at exec; ru_maxrss is kept across exec on
+    # Linux, so a child forked from a pytest of 1.1 GB read 1.1 GB, and RUSAGE_CHILDREN is the
+    # largest of every child the test process ever waited for)
     code = (
-        "import resource, sys\n"
+        "import re, sys\n"
         "from slipgait.cli import main\n"
         f"status = main(['hop', '--config', {str(cfg)!r}, '--out', {str(tmp_path / 'o')!r}])\n"
-        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n"
+        "text = open('/proc/self/status').read()\n"
+        "print(re.search(r'VmHWM:\\s+(\\d+) kB', text).group(1))\n"
         "sys.exit(status)\n"
     )
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    peak_kb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.startswith("slipgait: error: --config: "), proc.stderr
     assert "dotted key of more than 16 parts" in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
-    assert int(proc.stdout.split()[-1]) < 1_000_000  # KiB: under 1 GB
-    assert max(before, peak_kb) < 1_000_000
+    assert int(proc.stdout.split()[-1]) < 1_000_000  # KiB: under 1 GB (tomllib took 3.5 GB)
 
 
 @pytest.mark.parametrize(

@@ -84,10 +84,11 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _main(argv, interrupted) -> int:
-    from slipgait.io.output import claimed_directories
-
-    held = set(claimed_directories())  # a caller's own claims (main() called from Python) stay
+    held = None  # a caller's own claims (main() called from Python) stay
     try:
+        from slipgait.io.output import claimed_directories
+
+        held = set(claimed_directories())
         from slipgait.errors import ConfigError, SimulationFailure
 
         parser = build_parser()
@@ -113,7 +114,8 @@ def _main(argv, interrupted) -> int:
     except KeyboardInterrupt:
         status = EXIT_INTERRUPTED
     finally:
-        _release_outputs(held)
+        if held is not None:
+            _release_outputs(held)
     if interrupted():
         status = EXIT_INTERRUPTED
     if status == EXIT_INTERRUPTED:
@@ -127,11 +129,16 @@ def _main(argv, interrupted) -> int:
 def _release_outputs(held: set) -> None:
     """End the claims this command took on its output directories (their locks; a reserved
     directory that nothing was written into is removed): ``slipgait.io.output``."""
-    from slipgait.io.output import claimed_directories, release_output_directories
+    from slipgait.io.output import (
+        claimed_directories,
+        release_output_directories,
+        signals_blocked,
+    )
 
     taken = [p for p in claimed_directories() if p not in held]
     if taken:
-        release_output_directories(*taken)
+        with signals_blocked():  # a Ctrl-C here is taken after, as the command's own
+            release_output_directories(*taken)
 
 
 def _interrupted_early(signum, frame) -> None:
