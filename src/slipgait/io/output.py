@@ -139,10 +139,6 @@ def _temp_pattern(name: str) -> re.Pattern:
     return re.compile(rf"^\.{re.escape(name)}\.(tmp|old)-(\d+)-[a-z0-9_]{{8}}$")
 
 
-def _partial_pattern(name: str) -> re.Pattern:
-    return re.compile(rf"^{re.escape(name)}\.partial(-\d+)?$")
-
-
 def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
@@ -153,20 +149,6 @@ def _apply_umask(path: Path, directory: bool) -> None:
     mode = (0o777 if directory else 0o666) & ~_umask()
     with contextlib.suppress(OSError):
         os.chmod(path, mode)
-
-
-def _pid_alive(pid: int) -> bool:
-    if pid == os.getpid():
-        return True
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    except OverflowError:
-        return False
-    return True
 
 
 @contextlib.contextmanager
@@ -503,8 +485,8 @@ class _Claim:
     fd: int
     created: bool  # slipgait made D (reserved) for this claim
     in_place: bool  # D is not slipgait's own folder: files are moved into it, never it
-    thread: int = 0  # the thread that claimed it: only that one claims it again
-    made: list = None  # parents that the claim created (removed with a reserved DIR)
+    thread: int  # the thread that claimed it: only that one claims it again
+    made: list[Path]  # parents that the claim created (removed with a reserved DIR)
 
 
 _CLAIMS: dict[Path, _Claim] = {}
@@ -539,6 +521,14 @@ def _parent_lock(parent: Path, field: str) -> Iterator[None]:
         os.close(fd)
 
 
+def _busy(path: Path, field: str) -> ConfigError:
+    return ConfigError(
+        field,
+        f"{path} is being written by another slipgait command: wait for it to end or "
+        "choose another directory",
+    )
+
+
 def _lock_directory(path: Path, field: str) -> int:
     """An open descriptor of ``path`` holding its exclusive flock; ConfigError when another
     command holds it."""
@@ -550,11 +540,7 @@ def _lock_directory(path: Path, field: str) -> int:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
         os.close(fd)
-        raise ConfigError(
-            field,
-            f"{path} is being written by another slipgait command: wait for it to end or "
-            "choose another directory",
-        ) from None
+        raise _busy(path, field) from None
     except OSError:  # no flock on this file system: the claim goes on without the lock
         pass
     try:  # the lock is on the inode that `path` names now, not one swapped out meanwhile
@@ -588,11 +574,7 @@ def claim_output_directory(
     path = _checked_path(dest, field, in_cwd and not replace)
     if path in _CLAIMS:
         if _CLAIMS[path].thread != threading.get_ident():
-            raise ConfigError(
-                field,
-                f"{path} is being written by another slipgait command: wait for it to end or "
-                "choose another directory",
-            )
+            raise _busy(path, field)
         if replace:
             _check_contents(path, field, True)
         return path
@@ -671,7 +653,7 @@ def release_output_directories(*paths: Path) -> None:
             ):
                 os.unlink(Path(path) / MARKER)
                 os.rmdir(path)
-                for folder in claim.made or []:
+                for folder in claim.made:
                     os.rmdir(folder)  # deepest first; stops at the first one that holds more
         with contextlib.suppress(OSError):
             os.close(claim.fd)
@@ -707,12 +689,11 @@ def _register_locked(dest: Path) -> None:
 
 
 # -------------------------------------------------------------------------------- recovery
-def _live(path: Path, pid: int) -> bool:
+def _live(path: Path) -> bool:
     """Whether the temporary ``path`` may still be in use: its flock is held (every writer
     locks its temporary while it builds it).  The process ID in the name is not asked: a dead
     run's PID may be alive again (a container's PID 1).  A holder is never locked; it is only
     looked at under the parent's lock, which its swap holds too."""
-    del pid
     try:
         fd = os.open(path, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW)
     except OSError:
@@ -742,7 +723,7 @@ def _fill_pending(dest: Path) -> bool:
                     record is not None
                     and record.get("in_place")
                     and (path / _COMPLETE).is_file()
-                    and not _live(path, int(m.group(2)))
+                    and not _live(path)
                 ):
                     return True
     return False
@@ -786,13 +767,14 @@ def recover_output_directory(dest: Path) -> None:
         if not m:
             continue
         path = parent / name
+        if _live(path):
+            continue
         with contextlib.suppress(OSError):  # a fill killed after its last move: only the flag
             if os.listdir(path) == [_COMPLETE] and os.path.getsize(path / _COMPLETE) == 0:
-                if not _live(path, int(m.group(2))):
-                    shutil.rmtree(path, ignore_errors=True)
-                    continue
+                shutil.rmtree(path, ignore_errors=True)
+                continue
         record = read_marker(path)
-        if record is None or _live(path, int(m.group(2))):
+        if record is None:
             continue
         if m.group(1) == "tmp" and record.get("role") in ("building", "complete"):
             tmps.append((path, record))
