@@ -134,7 +134,7 @@ def test_no_valid_configuration_is_refused_by_the_key_scan(tmp_path):
 
 
 def test_workers_are_bounded_before_any_work(tmp_path, capsys, no_work):
-    from slipgait.cli.common import max_workers
+    from slipgait.cluster import max_workers
 
     top = max_workers()
     study = tmp_path / "s.toml"

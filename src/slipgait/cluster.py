@@ -67,6 +67,8 @@ __all__ = [
     "SCHEDULER_SCHEMES",
     "add_cluster_arguments",
     "check_cluster_args",
+    "check_workers",
+    "max_workers",
     "executor_from_args",
 ]
 
@@ -109,15 +111,37 @@ class TlsFiles:
         )
 
 
-def _check_workers(workers: int | None) -> None:
-    if workers is not None and (isinstance(workers, bool) or workers < 1):
+WORKERS_PER_CORE = 4
+"""``--workers`` is at most this many per core (:func:`max_workers`)."""
+
+
+def max_workers() -> int:
+    """The most workers an executor takes: :data:`WORKERS_PER_CORE` x ``os.cpu_count()``.
+    The local work is CPU-bound (compiled hop evaluations), so workers beyond the cores only
+    queue, while each costs memory (a process about 150 MB): ``--workers 1000000`` took
+    6.7 GB in 6 s."""
+    return WORKERS_PER_CORE * max(os.cpu_count() or 1, 1)
+
+
+def check_workers(workers: int | None) -> None:
+    """``--workers``: at least 1, at most :func:`max_workers` (ConfigError naming it)."""
+    if workers is None:
+        return
+    if isinstance(workers, bool) or workers < 1:
         raise ConfigError("--workers", f"must be at least 1, got {workers}")
+    top = max_workers()
+    if workers > top:
+        raise ConfigError(
+            "--workers",
+            f"must be at most {top} ({WORKERS_PER_CORE} per core, {os.cpu_count() or 1} "
+            f"cores here: the work is CPU-bound), got {workers}",
+        )
 
 
 def _check_choice(workers, scheduler, tls):
     """Every check of :func:`executor_for` that needs no connection; for a scheduler,
     ``(address, scheme, host, security)``, else None."""
-    _check_workers(workers)
+    check_workers(workers)
     if scheduler is None:
         if tls is not None:
             raise ConfigError("--tls-ca-file", "TLS files are for a --scheduler connection")
@@ -363,7 +387,11 @@ def _tls_from_args(args) -> TlsFiles | None:
 
 def check_cluster_args(args) -> None:
     """The checks of :func:`executor_from_args` that need no connection (the options, the
-    address, the TLS files), for a command to make before it writes anything."""
+    address, the TLS files), for a command to make before it writes anything; a command
+    with ``--workers`` but no ``--scheduler`` gets the check of ``--workers`` alone."""
+    if not hasattr(args, "scheduler"):
+        check_workers(getattr(args, "workers", None))
+        return
     _check_choice(args.workers, args.scheduler, _tls_from_args(args))
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import os
 
 from slipgait.errors import ConfigError
 
@@ -13,7 +12,6 @@ __all__ = [
     "check_finite",
     "check_seed",
     "check_workers",
-    "max_workers",
 ]
 
 MAX_HOPS = 10_000
@@ -37,46 +35,13 @@ def check_finite(value: float | None, option: str) -> None:
         raise ConfigError(option, f"must be finite, got {value}")
 
 
-WORKERS_PER_CORE = 4
-"""``--workers`` is at most this many per core (:func:`max_workers`)."""
-
-
-def max_workers() -> int:
-    """The most ``--workers`` a command takes: :data:`WORKERS_PER_CORE` x ``os.cpu_count()``
-    (at least 4).  The local work is CPU-bound (compiled hop evaluations), so workers beyond
-    the cores only queue, while each costs memory (a thread's stack and buffers; a process of
-    the embedded dask cluster about 150 MB): ``--workers 1000000`` took 6.7 GB in 6 s."""
-    return WORKERS_PER_CORE * max(os.cpu_count() or 1, 1)
-
-
 def check_workers(args) -> None:
     """``--workers`` (and, where the command has them, ``--scheduler`` and the ``--tls-*``
-    files) as :mod:`slipgait.cluster` will take them, before any work: at least 1, at most
-    :func:`max_workers`, not with ``--scheduler``, the TLS files all three and only with a
-    scheduler.  (The scheduler's address and the files themselves are checked when it
-    connects.)"""
-    workers = getattr(args, "workers", None)
-    if workers is not None:
-        if isinstance(workers, bool) or workers < 1:
-            raise ConfigError("--workers", f"must be at least 1, got {workers}")
-        top = max_workers()
-        if workers > top:
-            raise ConfigError(
-                "--workers",
-                f"must be at most {top} ({WORKERS_PER_CORE} per core, {os.cpu_count() or 1} "
-                f"cores here: the work is CPU-bound), got {workers}",
-            )
-    scheduler = getattr(args, "scheduler", None)
-    if scheduler is not None and workers is not None:
-        raise ConfigError(
-            "--workers", "give --workers or --scheduler, not both (the cluster has its own)"
-        )
-    files = [getattr(args, k, None) for k in ("tls_ca_file", "tls_cert", "tls_key")]
-    if any(f is not None for f in files):
-        if not all(f is not None for f in files):
-            raise ConfigError("--tls-ca-file", "give --tls-ca-file, --tls-cert and --tls-key")
-        if scheduler is None:
-            raise ConfigError("--tls-ca-file", "TLS files are for a --scheduler connection")
+    files) as :mod:`slipgait.cluster` will take them, before any work
+    (:func:`slipgait.cluster.check_cluster_args`: the checks that need no connection)."""
+    from slipgait.cluster import check_cluster_args
+
+    check_cluster_args(args)
 
 
 def with_options(obj, options: dict):

@@ -97,12 +97,10 @@ def _describe(args) -> str:
 
 
 def run_design_sweep(args: argparse.Namespace) -> int:
-    from slipgait.cli.common import check_workers
     from slipgait.cluster import check_cluster_args, executor_from_args
     from slipgait.design.run import finalize, open_study, run_chunks
     from slipgait.design.study import load_study
 
-    check_workers(args)  # the bound of --workers, before the study's reference gait
     check_cluster_args(args)  # a bad --scheduler or --workers before the study is written
     study = load_study(args.study)
     out = Path(args.out or f"results/design-{Path(args.study).stem}")
